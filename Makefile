@@ -1,0 +1,87 @@
+# apm: rebuild the aero-propulsive model of a case, stage by stage.
+# Targets are the artefact files; each rule lists its inputs, the case YAML and
+# the package sources, so make reruns exactly what changed.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+APM    := $(BIN)/apm
+CASE   ?= b737-400
+CONFIG := configs/$(CASE).yaml
+OUT    := build/$(CASE)
+PAPER  := $(OUT)/paper
+SRC    := pyproject.toml $(shell find apm_cli -name '*.py') $(wildcard configs/ga/*.yaml)
+STAMP  := $(VENV)/.installed-stamp
+DATA   := datasets/jt9d-7a/thrust.parquet datasets/b737-400/climb.parquet \
+          datasets/b737-400/descent.parquet
+DEPS   := $(CONFIG) $(SRC) $(STAMP)
+STAGE_FLAGS := --config $(CONFIG) --quiet
+
+.PHONY: all test datasets bench clean help
+
+## all: set up .venv and run every stage for the default case into build/<case>/
+all: $(OUT)/report/report.html
+
+## test: set up .venv, run the test suite, then the pipeline and the Table 2 check
+test: $(STAMP) $(OUT)/report/table2.json
+	$(BIN)/pytest -q
+	$(APM) report $(STAGE_FLAGS) --out $(OUT) --check-table2
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+# One pipeline per method: improved into $(OUT), paper (the published method,
+# the baseline) into $(OUT)/paper.
+define pipeline
+$(1)/thrust.json: $(DEPS) datasets/jt9d-7a/thrust.parquet
+	$(APM) fit-thrust $(STAGE_FLAGS) --method $(2) --out $(1)
+
+$(1)/altitude_climb.json $(1)/altitude_descent.json &: $(DEPS) $(DATA)
+	$(APM) fit-altitude $(STAGE_FLAGS) --method $(2) --out $(1)
+
+$(1)/velocity_climb.json $(1)/velocity_descent.json &: $(DEPS) $(DATA)
+	$(APM) fit-velocity $(STAGE_FLAGS) --method $(2) --out $(1)
+
+$(1)/drag_points.parquet: $(1)/thrust.json $(1)/altitude_climb.json $(1)/velocity_climb.json
+	$(APM) derive-drag --config $(CONFIG) --method $(2) --out $(1)
+
+$(1)/drag.json: $(1)/drag_points.parquet
+	$(APM) fit-drag $(STAGE_FLAGS) --method $(2) --out $(1)
+
+$(1)/climb_prediction.parquet: $(1)/drag.json
+	$(APM) predict-climb --config $(CONFIG) --method $(2) --out $(1)
+
+$(1)/descent_prediction.parquet: $(1)/drag.json $(1)/altitude_descent.json \
+                                 $(1)/velocity_descent.json
+	$(APM) predict-descent $(STAGE_FLAGS) --method $(2) --out $(1)
+endef
+$(eval $(call pipeline,$(OUT),improved))
+$(eval $(call pipeline,$(PAPER),paper))
+
+PREDICTIONS := $(OUT)/climb_prediction.parquet $(OUT)/descent_prediction.parquet \
+               $(PAPER)/climb_prediction.parquet $(PAPER)/descent_prediction.parquet
+
+$(OUT)/report/report.html $(OUT)/report/table2.json &: $(PREDICTIONS) datasets/paper/table2.yaml
+	$(APM) report --config $(CONFIG) --out $(OUT)
+
+## datasets: regenerate the bundled tables from openap (installs the [datasets] extra)
+datasets: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[datasets]'
+	$(BIN)/python datasets/generate.py
+
+## bench: GA benchmark against pymoo, DEAP, PyGAD and scipy (installs the [bench] extra)
+bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/python bench/ga_bench.py
+	$(BIN)/python bench/predict_bench.py
+
+## clean: remove build/ (keeps .venv)
+clean:
+	rm -rf build
+
+## help: list the targets
+help:
+	@grep -E '^## ' $(MAKEFILE_LIST) | sed 's/^## /  /'

@@ -1,0 +1,662 @@
+"""Input tables and stage artefacts: reading, validation, atomic writes, provenance.
+
+Input tables (flight-manual climb and descent tables, engine thrust tables)
+come as Parquet or CSV with the unit in every column name. ``read_table``
+accepts a few unit-suffixed alternatives (``altitude_m``, ``time_s``, ...),
+converts them to the canonical column at the boundary, validates the values
+and returns float64 arrays sorted by the table's key. Every error is an
+``InputError`` that names the file, the column and the first bad data row
+(1-based, the header not counted), and says what would be right.
+
+Artefacts are JSON and Parquet files written atomically (temp file in the
+same folder, fsync, ``os.replace``): a failed write leaves an earlier
+artefact byte-identical and no temp file behind. No pickle anywhere.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import re
+import secrets
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
+
+from apm_cli import __version__
+from apm_cli.errors import ApmError, InputError
+
+# Exact unit definitions (international foot, nautical mile, pound, pound-force).
+M_PER_FT = 0.3048
+M_S_PER_KT = 1852.0 / 3600.0
+N_PER_LBF = 4.4482216152605
+KG_PER_LB = 0.45359237
+KM_PER_NM = 1.852
+S_PER_MIN = 60.0
+M_S_PER_FT_MIN = M_PER_FT / S_PER_MIN
+
+PARQUET_METADATA_KEY = b"apm"
+TABLE_SUFFIXES = (".parquet", ".csv")
+
+
+# --------------------------------------------------------------------------
+# Table schemas
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One physical quantity of an input table.
+
+    Attributes
+    ----------
+    stem : str
+        Column name without its unit, e.g. ``"altitude"``.
+    unit : str or None
+        Canonical unit suffix, e.g. ``"ft"``; None for a dimensionless
+        quantity (the column is then just the stem, e.g. ``"mach"``).
+    alternatives : Mapping[str, Callable]
+        Other accepted unit suffixes, each with the function that converts a
+        float64 array in that unit to the canonical unit.
+    nonnegative : bool
+        Whether a negative value is an error.
+    """
+
+    stem: str
+    unit: str | None
+    alternatives: Mapping[str, Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict)
+    nonnegative: bool = False
+
+    @property
+    def column(self) -> str:
+        """Canonical column name, e.g. ``"altitude_ft"``."""
+        return self.stem if self.unit is None else f"{self.stem}_{self.unit}"
+
+    @property
+    def units(self) -> tuple[str, ...]:
+        """Every accepted unit suffix, the canonical one first."""
+        return ((self.unit,) if self.unit else ()) + tuple(self.alternatives)
+
+
+QUANTITIES: dict[str, Quantity] = {
+    q.column: q
+    for q in (
+        Quantity("mach", None, nonnegative=True),
+        Quantity("altitude", "ft", {"m": lambda x: x / M_PER_FT}),
+        Quantity("thrust", "lbf", {"n": lambda x: x / N_PER_LBF}, nonnegative=True),
+        Quantity("time", "min", {"s": lambda x: x / S_PER_MIN}, nonnegative=True),
+        Quantity("weight", "kg", {"lb": lambda x: x * KG_PER_LB}, nonnegative=True),
+        Quantity("tas", "kt", {"m_s": lambda x: x / M_S_PER_KT}, nonnegative=True),
+        # Sign conventions for rates differ between manuals; no sign check.
+        Quantity("roc", "ft_min", {"m_s": lambda x: x / M_S_PER_FT_MIN}),
+        Quantity("rod", "ft_min", {"m_s": lambda x: x / M_S_PER_FT_MIN}),
+        Quantity("fuel", "kg", {"lb": lambda x: x * KG_PER_LB}, nonnegative=True),
+        Quantity("distance", "nm", {"km": lambda x: x / KM_PER_NM}, nonnegative=True),
+    )
+}
+
+
+@dataclass(frozen=True)
+class TableSchema:
+    """What an input table of one kind must hold.
+
+    Attributes
+    ----------
+    kind : str
+        ``"thrust"``, ``"climb"`` or ``"descent"``.
+    required, optional : tuple of str
+        Canonical column names.
+    key : tuple of str
+        Columns that identify a row, in sort order (primary first). Two rows
+        with the same key are an error.
+    increasing : tuple of str or None
+        ``(along, value)``: within each group of the key columns before
+        ``along``, ``value`` must increase strictly with ``along``.
+    meaning : str
+        What the increasing ``value`` is, for the error message.
+    """
+
+    kind: str
+    required: tuple[str, ...]
+    optional: tuple[str, ...] = ()
+    key: tuple[str, ...] = ()
+    increasing: tuple[str, str] | None = None
+    meaning: str = ""
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Required then optional canonical columns."""
+        return self.required + self.optional
+
+
+TABLE_SCHEMAS: dict[str, TableSchema] = {
+    "thrust": TableSchema(
+        kind="thrust",
+        required=("mach", "altitude_ft", "thrust_lbf"),
+        key=("altitude_ft", "mach"),
+    ),
+    "climb": TableSchema(
+        kind="climb",
+        required=("weight_kg", "altitude_ft", "time_min"),
+        optional=("tas_kt", "roc_ft_min", "fuel_kg", "distance_nm"),
+        key=("weight_kg", "altitude_ft"),
+        increasing=("altitude_ft", "time_min"),
+        meaning="time to climb from the start level",
+    ),
+    "descent": TableSchema(
+        kind="descent",
+        required=("altitude_ft", "time_min"),
+        optional=("weight_kg", "tas_kt", "rod_ft_min"),
+        key=("altitude_ft",),
+        increasing=("altitude_ft", "time_min"),
+        meaning="time to descend to the end level",
+    ),
+}
+
+
+# --------------------------------------------------------------------------
+# Reading input tables
+# --------------------------------------------------------------------------
+
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_NON_FINITE = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
+_MISSING = {"", "na", "n/a", "null", "none", "#n/a"}
+
+
+def read_table(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
+    """Read and validate an input table.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.parquet`` or ``.csv`` file.
+    kind : str
+        A key of ``TABLE_SCHEMAS``: ``"thrust"``, ``"climb"`` or ``"descent"``.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        One float64 1-D array per canonical column present (required columns
+        always, optional ones if given), all the same length, in canonical
+        units (ft, min, kg, lbf, kt, ft/min, nm), sorted by the schema key
+        (climb: weight then altitude; descent: altitude; thrust: altitude
+        then Mach).
+
+    Raises
+    ------
+    InputError
+        On any problem with the file or its values; the message names the
+        file, the column and the first bad row.
+    """
+    if kind not in TABLE_SCHEMAS:
+        raise InputError(f"unknown table kind {kind!r}; accepted: {', '.join(TABLE_SCHEMAS)}")
+    schema = TABLE_SCHEMAS[kind]
+    path = Path(path)
+    name = str(path)
+    table = _read_arrow_table(path)
+    columns = _resolve_columns(name, table.column_names, schema)
+    if table.num_rows == 0:
+        raise InputError(
+            f"{name}: no data rows; a {kind} table needs at least one row under its header"
+        )
+    values: dict[str, np.ndarray] = {}
+    for canonical, (source, convert) in columns.items():
+        raw = _to_float64(name, source, table.column(source))
+        quantity = QUANTITIES[canonical]
+        if quantity.nonnegative:
+            negative = np.flatnonzero(raw < 0)
+            if negative.size:
+                row = int(negative[0])
+                raise InputError(
+                    f"{name}: column {source!r}, row {row + 1}: negative value {raw[row]:.15g}; "
+                    f"{quantity.stem} must be zero or positive"
+                )
+        values[canonical] = convert(raw) if convert is not None else raw
+    order = np.lexsort([values[k] for k in reversed(schema.key)])
+    _check_duplicates(name, schema, values, order)
+    if schema.increasing is not None:
+        _check_increasing(name, schema, values, order)
+    return {k: np.ascontiguousarray(v[order], dtype=np.float64) for k, v in values.items()}
+
+
+def _read_arrow_table(path: Path) -> pa.Table:
+    """Read the file into an Arrow table; CSV cells stay text, parsed later."""
+    suffix = path.suffix.lower()
+    if suffix not in TABLE_SUFFIXES:
+        raise InputError(
+            f"{path}: unsupported file type {path.suffix or '(no suffix)'!r}; "
+            f"accepted: {', '.join(TABLE_SUFFIXES)}"
+        )
+    if not path.exists():
+        raise InputError(f"{path} not found; check the data path in the config")
+    if not path.is_file():
+        raise InputError(f"{path} is not a file; give the path of a {suffix} table")
+    try:
+        if suffix == ".parquet":
+            return pq.read_table(path)
+        # Read every cell as text so that a bad cell is reported by its row
+        # rather than silently turning a column into strings or nulls.
+        with pa_csv.open_csv(path) as reader:
+            names = reader.schema.names
+        return pa_csv.read_csv(
+            path,
+            convert_options=pa_csv.ConvertOptions(
+                column_types={n: pa.string() for n in names}, strings_can_be_null=False
+            ),
+        )
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        kind = "Parquet" if suffix == ".parquet" else "CSV"
+        raise InputError(f"{path}: not a readable {kind} file ({exc})") from exc
+
+
+def _resolve_columns(
+    name: str, found: list[str], schema: TableSchema
+) -> dict[str, tuple[str, Callable[[np.ndarray], np.ndarray] | None]]:
+    """Map each canonical column to the file's column and its unit conversion."""
+    normalised: dict[str, str] = {}
+    for column in found:
+        key = column.strip().lower()
+        if key in normalised:
+            raise InputError(f"{name}: column {column!r} appears more than once; keep one")
+        normalised[key] = column
+    stems = {QUANTITIES[c].stem: QUANTITIES[c] for c in schema.columns}
+    resolved: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray] | None]] = {}
+    for key, column in normalised.items():
+        stem, _, unit = key.partition("_")
+        quantity = stems.get(stem)
+        if quantity is None or quantity.unit is None:
+            continue  # an extra column, e.g. a comment; ignored
+        if unit == quantity.unit:
+            convert = None
+        elif unit in quantity.alternatives:
+            convert = quantity.alternatives[unit]
+        else:
+            raise InputError(
+                f"{name}: column {column!r}: unknown unit {unit or '(none)'!r} for {stem}; "
+                f"accepted: {', '.join(quantity.units)}"
+            )
+        if quantity.column in resolved:
+            other = resolved[quantity.column][0]
+            raise InputError(f"{name}: columns {other!r} and {column!r} both give {stem}; keep one")
+        resolved[quantity.column] = (column, convert)
+    for quantity in (QUANTITIES[c] for c in schema.columns if QUANTITIES[c].unit is None):
+        if quantity.column in normalised:
+            resolved[quantity.column] = (normalised[quantity.column], None)
+    missing = [c for c in schema.required if c not in resolved]
+    if missing:
+        wanted = []
+        for column in missing:
+            quantity = QUANTITIES[column]
+            alternatives = [f"{quantity.stem}_{u}" for u in quantity.alternatives]
+            also = f" (or {', '.join(alternatives)})" if alternatives else ""
+            wanted.append(f"{column!r}{also}")
+        raise InputError(
+            f"{name}: missing required column{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(wanted)} for a {schema.kind} table; "
+            f"columns found: {', '.join(found) if found else '(none)'}"
+        )
+    # Keep the schema's column order so that errors come in a predictable order.
+    return {c: resolved[c] for c in schema.columns if c in resolved}
+
+
+def _to_float64(name: str, column: str, data: pa.ChunkedArray) -> np.ndarray:
+    """Convert one column to float64, rejecting text, missing and non-finite values."""
+    kind = data.type
+    if pa.types.is_string(kind) or pa.types.is_large_string(kind):
+        return _parse_text(name, column, data.to_pylist())
+    if pa.types.is_null(kind):
+        _raise_missing(name, column, 0)
+    if not (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_decimal(kind)):
+        raise InputError(
+            f"{name}: column {column!r}, row 1: non-numeric column of type {kind}; "
+            "give plain numbers"
+        )
+    if data.null_count:
+        row = next(i for i, v in enumerate(data.is_null().to_pylist()) if v)
+        _raise_missing(name, column, row)
+    values = data.cast(pa.float64()).to_numpy().astype(np.float64, copy=True)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        row = int(bad[0])
+        _raise_non_finite(name, column, row, str(values[row]))
+    return values
+
+
+def _parse_text(name: str, column: str, cells: list[str | None]) -> np.ndarray:
+    """Parse text cells as decimal numbers; the first bad cell is reported."""
+    values = np.empty(len(cells), dtype=np.float64)
+    for row, cell in enumerate(cells):
+        text = "" if cell is None else cell.strip()
+        if _NUMBER.fullmatch(text):
+            values[row] = float(text)
+        elif _NON_FINITE.fullmatch(text):
+            _raise_non_finite(name, column, row, text)
+        elif text.lower() in _MISSING:
+            _raise_missing(name, column, row)
+        else:
+            raise InputError(
+                f"{name}: column {column!r}, row {row + 1}: non-numeric value {cell!r}; "
+                "give a plain decimal number (e.g. 1234.5)"
+            )
+    return values
+
+
+def _raise_missing(name: str, column: str, row: int) -> None:
+    raise InputError(
+        f"{name}: column {column!r}, row {row + 1}: missing value (empty cell or null); "
+        "every row needs a finite number"
+    )
+
+
+def _raise_non_finite(name: str, column: str, row: int, text: str) -> None:
+    raise InputError(
+        f"{name}: column {column!r}, row {row + 1}: value {text} is not finite; "
+        "every row needs a finite number (no NaN or inf)"
+    )
+
+
+def _check_duplicates(
+    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray
+) -> None:
+    """Reject two rows with the same key; report the first repeat in file order."""
+    if order.size < 2:
+        return
+    keys = np.column_stack([values[k][order] for k in schema.key])
+    same = np.all(keys[1:] == keys[:-1], axis=1)
+    if not same.any():
+        return
+    # lexsort is stable, so within equal keys the rows keep their file order
+    # and order[i + 1] is a later row than order[i].
+    later = order[1:][same]
+    earlier = order[:-1][same]
+    first = int(np.argmin(later))
+    row, previous = int(later[first]), int(earlier[first])
+    key_text = ", ".join(f"{k} {values[k][row]:.15g}" for k in schema.key)
+    raise InputError(
+        f"{name}: column {schema.key[-1]!r}, row {row + 1}: duplicate of row {previous + 1} "
+        f"({key_text}); each ({', '.join(schema.key)}) may appear only once"
+    )
+
+
+def _check_increasing(
+    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray
+) -> None:
+    """Require ``value`` to increase strictly with ``along`` within each group."""
+    along, value = schema.increasing
+    groups = schema.key[: schema.key.index(along)]
+    if order.size < 2:
+        return
+    same_group = np.ones(order.size - 1, dtype=bool)
+    for g in groups:
+        same_group &= values[g][order][1:] == values[g][order][:-1]
+    v = values[value][order]
+    bad = np.flatnonzero(same_group & (v[1:] <= v[:-1]))
+    if not bad.size:
+        return
+    i = int(bad[0])
+    row, previous = int(order[i + 1]), int(order[i])
+    where = "".join(f" at {g} {values[g][row]:.15g}" for g in groups)
+    raise InputError(
+        f"{name}: column {value!r}, row {row + 1}: {value} {values[value][row]:.15g} at "
+        f"{along} {values[along][row]:.15g} is not greater than {values[value][previous]:.15g} at "
+        f"{along} {values[along][previous]:.15g} (row {previous + 1}){where}; "
+        f"the {schema.meaning} must increase strictly with altitude"
+    )
+
+
+# --------------------------------------------------------------------------
+# Hashes and provenance
+# --------------------------------------------------------------------------
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(chunk)
+    except FileNotFoundError:
+        raise InputError(f"{path} not found; cannot record its sha256") from None
+    return digest.hexdigest()
+
+
+def provenance(
+    config_path: str | os.PathLike | None,
+    input_paths: list,
+    started: float,
+    extra: dict | None = None,
+) -> dict:
+    """What produced an artefact: version, inputs and config with their hashes, time.
+
+    Parameters
+    ----------
+    config_path : path-like or None
+        The case config.
+    input_paths : list of path-like
+        Every file the stage read (tables, upstream artefacts).
+    started : float
+        When the stage started: ``time.perf_counter()`` (preferred) or
+        ``time.time()``; either is recognised.
+    extra : dict, optional
+        More top-level entries (e.g. ``{"stage": "fit-thrust", "seed": 1}``);
+        a key that clashes with a standard entry is a ``ValueError``.
+
+    Returns
+    -------
+    dict
+        ``apm_version``, ``created_utc`` (ISO 8601, seconds, ``Z``),
+        ``wall_time_s``, ``config`` ``{path, sha256}``, ``inputs``
+        ``[{path, sha256}, ...]``, ``python``, ``numpy``, ``pyarrow``,
+        ``platform``, then ``extra``.
+    """
+    # An epoch timestamp is ~1.7e9 s; a perf_counter value would need decades
+    # of uptime to get there, so the two cannot be confused.
+    now = time.time() if started > 1e9 else time.perf_counter()
+    record: dict[str, Any] = {
+        "apm_version": __version__,
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
+        "wall_time_s": round(now - started, 6),
+        "config": None
+        if config_path is None
+        else {"path": str(config_path), "sha256": sha256_file(config_path)},
+        "inputs": [{"path": str(p), "sha256": sha256_file(p)} for p in input_paths],
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pyarrow": pa.__version__,
+        "platform": platform.platform(),
+    }
+    for key, value in (extra or {}).items():
+        if key in record:
+            raise ValueError(f"provenance: extra key {key!r} clashes with a standard entry")
+        record[key] = value
+    return record
+
+
+# --------------------------------------------------------------------------
+# Writing and reading artefacts
+# --------------------------------------------------------------------------
+
+
+def _jsonable(obj: Any, where: str) -> Any:
+    """Plain-Python copy of ``obj`` for JSON; numpy values converted, NaN/inf refused."""
+    if isinstance(obj, Mapping):
+        out = {}
+        for key, value in obj.items():
+            if not isinstance(key, str):
+                raise TypeError(f"{where}: key {key!r} is {type(key).__name__}, not str")
+            out[key] = _jsonable(value, f"{where}.{key}")
+        return out
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist(), where)
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    if obj is None or isinstance(obj, (bool, np.bool_)):
+        return None if obj is None else bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        if not math.isfinite(value):
+            raise ValueError(f"{where}: {value} cannot be written as JSON; give a finite number")
+        return value
+    if isinstance(obj, (str, np.str_)):
+        return str(obj)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"{where}: {type(obj).__name__} cannot be written as JSON")
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename durable; not every platform can open a directory."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> Path:
+    """Write through ``write(fh)`` into a temp file next to ``path``, then rename.
+
+    On any failure the temp file is removed and whatever was at ``path``
+    stays as it was. OS errors become ``ApmError`` naming the file.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # os.open with 0o666 honours the umask, unlike mkstemp's 0o600.
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        if isinstance(exc, OSError):
+            raise ApmError(f"cannot write {path}: {exc}") from exc
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def write_json(path: str | os.PathLike, obj: dict) -> Path:
+    """Write ``obj`` as JSON (indent 2, key order kept), atomically.
+
+    numpy scalars and arrays become numbers and lists. NaN or inf anywhere is
+    a ``ValueError`` and an unsupported type a ``TypeError``, both naming the
+    key path, raised before anything touches the disk.
+    """
+    text = json.dumps(_jsonable(obj, "$"), indent=2, allow_nan=False) + "\n"
+    data = text.encode("utf-8")
+    return _atomic_write(path, lambda fh: fh.write(data))
+
+
+def write_parquet(
+    path: str | os.PathLike,
+    columns: dict[str, np.ndarray],
+    metadata: dict | None = None,
+) -> Path:
+    """Write 1-D arrays of equal length as a Parquet file, atomically.
+
+    ``metadata`` (provenance, units, ...) is stored as JSON under the schema
+    metadata key ``b"apm"``; it follows the rules of ``write_json``.
+    """
+    lengths = {k: np.shape(v) for k, v in columns.items()}
+    if any(len(s) != 1 for s in lengths.values()) or len({s for s in lengths.values()}) > 1:
+        raise ValueError(f"write_parquet {path}: columns must be 1-D of equal length: {lengths}")
+    table = pa.table({k: pa.array(np.asarray(v)) for k, v in columns.items()})
+    meta = json.dumps(_jsonable(metadata or {}, "metadata"), allow_nan=False)
+    table = table.replace_schema_metadata({PARQUET_METADATA_KEY: meta.encode("utf-8")})
+    return _atomic_write(path, lambda fh: pq.write_table(table, fh))
+
+
+def _missing_artefact(path: Path, produced_by: str | None) -> InputError:
+    remedy = f": run `apm {produced_by}` first" if produced_by else ""
+    return InputError(f"{path} not found{remedy}")
+
+
+def _rerun(produced_by: str | None) -> str:
+    return f"; rerun `apm {produced_by}`" if produced_by else ""
+
+
+def read_json(path: str | os.PathLike, produced_by: str | None = None) -> dict:
+    """Read a JSON artefact (an object at the top level).
+
+    Parameters
+    ----------
+    path : path-like
+    produced_by : str, optional
+        The stage that writes it, e.g. ``"fit-thrust"``; named in the error
+        when the file is missing or damaged.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise _missing_artefact(path, produced_by) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read ({exc}){_rerun(produced_by)}") from exc
+
+    def refuse(token: str) -> None:
+        raise ValueError(f"non-finite number {token}")
+
+    try:
+        obj = json.loads(text, parse_constant=refuse)
+    except ValueError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc}){_rerun(produced_by)}") from exc
+    if not isinstance(obj, dict):
+        raise InputError(
+            f"{path}: expected a JSON object, found {type(obj).__name__}{_rerun(produced_by)}"
+        )
+    return obj
+
+
+def read_parquet(
+    path: str | os.PathLike, produced_by: str | None = None
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a Parquet artefact: its columns as numpy arrays and its ``apm`` metadata.
+
+    A file without ``apm`` metadata gives ``{}``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise _missing_artefact(path, produced_by)
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(
+            f"{path}: not a readable Parquet file ({exc}){_rerun(produced_by)}"
+        ) from exc
+    raw = (table.schema.metadata or {}).get(PARQUET_METADATA_KEY)
+    try:
+        metadata = json.loads(raw.decode("utf-8")) if raw else {}
+    except ValueError as exc:
+        raise InputError(f"{path}: damaged apm metadata ({exc}){_rerun(produced_by)}") from exc
+    # np.array copies, so the arrays are writable whatever the chunking.
+    columns = {
+        name: np.array(table.column(name).to_numpy(zero_copy_only=False))
+        for name in table.column_names
+    }
+    return columns, metadata

@@ -1,0 +1,500 @@
+"""The ``apm`` command line: a thin Typer layer over :mod:`apm_cli.stages`.
+
+Each command parses its options, loads the case, calls one library function,
+and prints a summary (rich on the terminal, or JSON with ``--json``). Library
+errors become one red line on stderr and exit code 2 (bad input) or 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from . import __version__
+from .config import METHODS, load_case
+from .errors import ApmError, InputError
+
+app = typer.Typer(
+    name="apm",
+    help="Aero-propulsive models of transport aircraft from flight-manual data, fitted by "
+    "genetic algorithms; climb and descent trajectory prediction.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out_console = Console()
+err_console = Console(stderr=True)
+
+DEFAULT_CONFIG = Path("configs/b737-400.yaml")
+ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.", dir_okay=False)]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option("--out", "-o", help="Output folder [default: build/<case>/].", file_okay=False),
+]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")]
+DebugOpt = Annotated[bool, typer.Option("--debug", help="Show tracebacks.")]
+WorkersOpt = Annotated[
+    int | None, typer.Option("--workers", min=1, help="GA worker processes [default: cores].")
+]
+SeedOpt = Annotated[int | None, typer.Option("--seed", min=0, help="Override the GA seed.")]
+ProfileOpt = Annotated[
+    Path | None,
+    typer.Option("--profile", dir_okay=False, help="GA profile YAML (overrides the case's)."),
+]
+MethodOpt = Annotated[
+    str | None, typer.Option("--method", help="paper | improved [default: the case's method].")
+]
+StrictOpt = Annotated[
+    bool, typer.Option("--strict", help="Exit 1 if a trajectory cannot be completed.")
+]
+
+
+def _version(value: bool):
+    if value:
+        typer.echo(f"apm {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_callback(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Show the version and exit."
+        ),
+    ] = False,
+):
+    """apm: derive an APM from flight-manual tables, then predict climbs and descents."""
+
+
+class _Run:
+    """Shared plumbing of every command: errors, output folder, progress, summary."""
+
+    def __init__(
+        self,
+        config: Path,
+        out: Path | None,
+        as_json: bool,
+        quiet: bool,
+        debug: bool,
+        method: str | None = None,
+    ):
+        self.config, self.as_json, self.quiet, self.debug = config, as_json, quiet, debug
+        self.method = method
+        self._out = out
+        self.case = None
+        self.progress = None
+
+    def __enter__(self):
+        try:
+            self.case = load_case(self.config)
+            if self.method is not None:
+                if self.method not in METHODS:
+                    raise InputError(
+                        f"--method: must be one of {', '.join(METHODS)}, got {self.method!r}"
+                    )
+                self.case = dataclasses.replace(self.case, method=self.method)
+        except ApmError as exc:
+            self._fail(exc)
+        return self
+
+    @property
+    def out(self) -> Path:
+        return self._out or Path("build") / self.case.case
+
+    def settings(self, workers=None, seed=None, profile=None):
+        case = self.case
+        if profile is not None:
+            from .ga import load_profile
+
+            s = load_profile(profile)
+            if case.ga.seed is not None:
+                s = s.replace(seed=case.ga.seed)
+        else:
+            s = case.ga_settings()
+        changes = {k: v for k, v in {"workers": workers, "seed": seed}.items() if v is not None}
+        return s.replace(**changes) if changes else s
+
+    def ga_progress(self, label: str):
+        """A rich progress bar of GA runs on stderr, fed by the library's callback."""
+        if self.quiet or self.as_json and not err_console.is_terminal:
+            return None
+        bar = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            console=err_console,
+            transient=True,
+        )
+        self._bar = bar
+        task = bar.add_task(label, total=None, info="")
+        bar.start()
+        state = {"runs": 0}
+
+        def report(run, generation, best_mse, done, total_runs=None):
+            if done:
+                state["runs"] += 1
+            bar.update(
+                task,
+                completed=state["runs"],
+                info=f"run {run + 1} gen {generation} best MSE {best_mse:.4g}",
+            )
+
+        return report
+
+    def __exit__(self, exc_type, exc, tb):
+        bar = getattr(self, "_bar", None)
+        if bar is not None:
+            bar.stop()
+        if exc is None or isinstance(exc, typer.Exit | SystemExit):
+            return False
+        if isinstance(exc, ApmError):
+            self._fail(exc)
+        if self.debug:
+            traceback.print_exception(exc)
+        err_console.print(
+            f"[red]internal error: {type(exc).__name__}: {exc}[/red]",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(1)
+
+    def _fail(self, exc: ApmError):
+        if self.debug:
+            traceback.print_exception(exc)
+        for line in str(exc).splitlines() or [type(exc).__name__]:
+            err_console.print(f"[red]{line}[/red]", highlight=False, soft_wrap=True)
+        raise typer.Exit(exc.exit_code)
+
+    def show(self, summary: dict):
+        if self.as_json:
+            typer.echo(json.dumps(summary, indent=2, default=float))
+            return
+        _print_summary(summary)
+
+
+def _fmt(x, spec=".6g"):
+    if x is None:
+        return "-"
+    if isinstance(x, float | int):
+        return format(x, spec)
+    return str(x)
+
+
+def _print_summary(summary: dict):
+    title = f"apm {summary['stage']}" + (f" ({summary['method']})" if "method" in summary else "")
+    if "fits" in summary:
+        t = Table(title=title)
+        for col in (
+            "model",
+            "MSE",
+            "unit",
+            "RMSE",
+            "max |err|",
+            "N",
+            "interval",
+            "solver",
+            "GA gap",
+        ):
+            t.add_column(col, justify="right" if col not in ("model", "unit", "solver") else "left")
+        for name, f in summary["fits"].items():
+            iv = f.get("interval")
+            t.add_row(
+                name,
+                _fmt(f["mse"], ".4g"),
+                f.get("unit", ""),
+                _fmt(f["rmse"], ".4g"),
+                _fmt(f["max_abs_error"], ".4g"),
+                str(f["n"]),
+                f"{iv[0]:.5g}..{iv[1]:.5g}" if iv else "-",
+                str(f.get("solver", "")),
+                _fmt(f.get("gap"), ".2e"),
+            )
+        out_console.print(t)
+        if "selected" in summary:
+            out_console.print(f"prediction stages use: [bold]{summary['selected']}[/bold]")
+        return
+    if "errors" in summary:
+        t = Table(title=f"{title}, polar {summary.get('polar', '')}")
+        for col in ("quantity", "band", "N", "MSE", "mean error", "MAPE %", "min %", "max %"):
+            t.add_column(col, justify="left" if col in ("quantity", "band") else "right")
+        for q in ("time", "rate_vs_reference", "rate_vs_altitude_model"):
+            for band in ("all", "below_crossover", "above_crossover"):
+                b = summary["errors"][q].get(band)
+                if b:
+                    t.add_row(
+                        q,
+                        band,
+                        str(b["n"]),
+                        _fmt(b["mse"], ".4g"),
+                        _fmt(b["mean_error"], ".4g"),
+                        _fmt(b["mape_pct"], ".3f"),
+                        _fmt(b["min_pct"], "+.3f"),
+                        _fmt(b["max_pct"], "+.3f"),
+                    )
+        out_console.print(t)
+        c = summary["convergence"]
+        out_console.print(
+            f"step {c['step_ft']:g} ft; halving it changes no time by more than "
+            f"{c['max_change_halving_min']:.2e} min"
+        )
+        if "throttle" in summary:
+            out_console.print(
+                f"throttle: {summary['throttle'].get('expression', 'fixed')} "
+                f"{summary['throttle'].get('coefficients', '')}"
+            )
+        for f in summary.get("failures", []):
+            err_console.print(f"[yellow]{f}[/yellow]")
+        return
+    for k, v in summary.items():
+        out_console.print(f"[bold]{k}[/bold]: {v}")
+
+
+@app.command("fit-thrust")
+def fit_thrust_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    quiet: QuietOpt = False,
+    debug: DebugOpt = False,
+    workers: WorkersOpt = None,
+    seed: SeedOpt = None,
+    profile: ProfileOpt = None,
+):
+    """Fit the propulsive model, Eq. (4), to the reference engine's thrust table."""
+    from . import stages
+
+    with _Run(config, out, json_, quiet, debug, method) as r:
+        r.show(
+            stages.fit_thrust(
+                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-thrust")
+            )
+        )
+
+
+@app.command("fit-altitude")
+def fit_altitude_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    quiet: QuietOpt = False,
+    debug: DebugOpt = False,
+    workers: WorkersOpt = None,
+    seed: SeedOpt = None,
+    profile: ProfileOpt = None,
+):
+    """Fit the climb and descent altitude models (Eqs. 14/17, or crossover-aware)."""
+    from . import stages
+
+    with _Run(config, out, json_, quiet, debug, method) as r:
+        r.show(
+            stages.fit_altitude(
+                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-altitude")
+            )
+        )
+
+
+@app.command("fit-velocity")
+def fit_velocity_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    quiet: QuietOpt = False,
+    debug: DebugOpt = False,
+    workers: WorkersOpt = None,
+    seed: SeedOpt = None,
+    profile: ProfileOpt = None,
+):
+    """Fit the TAS models (Eqs. 16/19), or take the exact schedule (improved)."""
+    from . import stages
+
+    with _Run(config, out, json_, quiet, debug, method) as r:
+        r.show(
+            stages.fit_velocity(
+                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-velocity")
+            )
+        )
+
+
+@app.command("derive-drag")
+def derive_drag_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    debug: DebugOpt = False,
+):
+    """Derive C_L and C_D at every climb point from the energy and lift equations."""
+    from . import stages
+
+    with _Run(config, out, json_, True, debug, method) as r:
+        summary = stages.derive_drag(r.case, r.out)
+        for d in summary["dropped"]:
+            err_console.print(
+                f"[yellow]dropped {d['weight_kg']:.0f} kg, {d['altitude_ft']:.0f} "
+                f"ft: {d['reason']}[/yellow]",
+                highlight=False,
+            )
+        r.show(summary)
+
+
+@app.command("fit-drag")
+def fit_drag_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    quiet: QuietOpt = False,
+    debug: DebugOpt = False,
+    workers: WorkersOpt = None,
+    seed: SeedOpt = None,
+    profile: ProfileOpt = None,
+):
+    """Fit CCDRDP, Eq. (13), and the SCDP and CCDP baselines to the derived points."""
+    from . import stages
+
+    with _Run(config, out, json_, quiet, debug, method) as r:
+        r.show(
+            stages.fit_drag(
+                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-drag")
+            )
+        )
+
+
+PolarOpt = Annotated[
+    str | None,
+    typer.Option("--polar", help="ccdrdp | scdp | ccdp [default: the case's drag.model]."),
+]
+
+
+@app.command("predict-climb")
+def predict_climb_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    debug: DebugOpt = False,
+    strict: StrictOpt = False,
+    polar: PolarOpt = None,
+):
+    """Predict time to climb for every weight of the climb table."""
+    from . import stages
+
+    with _Run(config, out, json_, True, debug, method) as r:
+        r.show(stages.predict_climb(r.case, r.out, strict, polar))
+
+
+@app.command("predict-descent")
+def predict_descent_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    quiet: QuietOpt = False,
+    debug: DebugOpt = False,
+    workers: WorkersOpt = None,
+    seed: SeedOpt = None,
+    profile: ProfileOpt = None,
+    strict: StrictOpt = False,
+    polar: PolarOpt = None,
+):
+    """Predict time to descend, fitting the throttle schedule beta_t(h) by the GA."""
+    from . import stages
+
+    with _Run(config, out, json_, quiet, debug, method) as r:
+        r.show(
+            stages.predict_descent(
+                r.case,
+                r.out,
+                r.settings(workers, seed, profile),
+                strict,
+                r.ga_progress("throttle"),
+                polar,
+            )
+        )
+
+
+@app.command("report")
+def report_cmd(
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    json_: JsonOpt = False,
+    debug: DebugOpt = False,
+    check_table2: Annotated[
+        bool,
+        typer.Option(
+            "--check-table2",
+            help="Exit 1 if any row's MSE exceeds the paper's by more "
+            "than --factor. `--check-table2 FILE` also names the paper table.",
+        ),
+    ] = False,
+    table2: Annotated[
+        Path | None,
+        typer.Option(
+            "--table2",
+            dir_okay=False,
+            help="Paper Table 2 YAML [default: datasets/paper/table2.yaml].",
+        ),
+    ] = None,
+    factor: Annotated[
+        float, typer.Option("--factor", min=0.0, help="Allowed ratio ours/paper.")
+    ] = 1.0,
+):
+    """Build Table 2, the error analysis, the figures and report.html."""
+    from . import report
+
+    with _Run(config, out, json_, True, debug, method) as r:
+        result = report.build(r.case, r.out, table2)
+        if json_:
+            typer.echo(json.dumps(result["table2"], indent=2))
+        else:
+            report.print_table2(out_console, result["table2"])
+            out_console.print(f"report: {result['html']}")
+        if check_table2:
+            failing = report.check_table2(result["table2"]["rows"], factor)
+            for row in failing:
+                err_console.print(
+                    f"[red]{row['name']}: MSE {row['mse']:.4g} {row['unit']} is "
+                    f"{row['ratio']:.3g} x the paper's {row['paper_mse']:.4g} "
+                    f"(allowed {factor:g} x)[/red]",
+                    highlight=False,
+                )
+            if failing:
+                raise typer.Exit(1)
+            err_console.print(
+                f"[green]Table 2 check: every row within {factor:g} x the paper's MSE[/green]"
+            )
+
+
+def normalise_argv(argv: list[str]) -> list[str]:
+    """Accept ``--check-table2 FILE`` as ``--check-table2 --table2 FILE``."""
+    out = []
+    i = 0
+    while i < len(argv):
+        out.append(argv[i])
+        if argv[i] == "--check-table2" and i + 1 < len(argv) and not argv[i + 1].startswith("-"):
+            out += ["--table2", argv[i + 1]]
+            i += 1
+        i += 1
+    return out
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app(args=normalise_argv(sys.argv[1:]), prog_name="apm")

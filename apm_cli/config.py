@@ -1,0 +1,424 @@
+"""The case file: one YAML per aircraft, validated into frozen dataclasses.
+
+Every problem is reported, one message each, naming the file and the key
+path (``configs/x.yaml: aircraft.wing_area_m2: must be > 0, got -3``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError, InputError
+from .schedule import SpeedSchedule
+
+METHODS = ("paper", "improved")
+SCALINGS = ("takeoff", "reference_point", "interpolated")
+DRAG_MODELS = ("ccdrdp", "scdp", "ccdp")
+THROTTLES = ("fitted", "fixed")
+# Where derive-drag takes the rate of climb: the altitude model's derivative (the
+# paper), the table's roc_ft_min column, or auto (the table's for `improved` when it
+# has one, the model's otherwise).
+RATE_SOURCES = ("auto", "model", "table")
+MODEL_NAMES = (
+    "thrust",
+    "altitude_climb",
+    "altitude_descent",
+    "velocity_climb",
+    "velocity_descent",
+    "drag",
+    "throttle",
+)
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    """Airframe data (Table 1). Units in the names."""
+
+    name: str
+    wing_area_m2: float
+    sweep_deg: float
+    thickness_to_chord: float
+    mtow_kg: float
+    mzfw_kg: float
+
+
+@dataclass(frozen=True)
+class Engines:
+    """The case's engines and how the reference-engine model scales to them.
+
+    ``scaling`` combines (a) the take-off-thrust ratio and (b) the ratio at the
+    reference point: ``takeoff`` uses (a) everywhere, ``reference_point`` uses
+    (b) everywhere, ``interpolated`` goes linearly in altitude from (a) at sea
+    level to (b) at the reference altitude, and stays at (b) above it.
+    """
+
+    name: str
+    count: int
+    takeoff_thrust_lbf: float
+    reference_point_thrust_lbf: float
+    reference_mach: float
+    reference_altitude_ft: float
+    scaling: str
+    reference_name: str
+    reference_takeoff_thrust_lbf: float
+
+
+@dataclass(frozen=True)
+class DataPaths:
+    thrust: Path
+    climb: Path
+    descent: Path
+    truth: Path | None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Per-model overrides: coefficient bounds in normalised units."""
+
+    bounds: tuple[float, float] = (-1.0, 1.0)
+    coefficient_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    on_bound: str = "error"  # error | warn: a coefficient pinned by a bound it should cross
+    degrees: tuple[int, int] | None = None  # thrust only: (Mach, altitude) polynomial degrees
+
+    def bounds_for(self, names: list[str]) -> tuple[list[float], list[float]]:
+        lo = [self.coefficient_bounds.get(n, self.bounds)[0] for n in names]
+        hi = [self.coefficient_bounds.get(n, self.bounds)[1] for n in names]
+        return lo, hi
+
+
+@dataclass(frozen=True)
+class GAChoice:
+    profile: Path
+    seed: int | None
+
+
+@dataclass(frozen=True)
+class Case:
+    """One validated case file."""
+
+    path: Path
+    case: str
+    method: str
+    aircraft: Aircraft
+    engines: Engines
+    data: DataPaths
+    climb_schedule: SpeedSchedule
+    descent_schedule: SpeedSchedule
+    ga: GAChoice
+    drag_model: str
+    rate_source: str
+    drag_altitude_degree: int
+    throttle: str
+    throttle_fixed: float
+    descent_weight_kg: float | None
+    step_ft: float
+    models: dict[str, ModelSpec]
+    sha256: str
+
+    def uses_table_rates(self, table) -> bool:
+        """Whether derive-drag takes the rate of climb from the table (see RATE_SOURCES)."""
+        if self.rate_source == "model":
+            return False
+        if self.rate_source == "table":
+            return True
+        return self.method == "improved" and "roc_ft_min" in table
+
+    def model(self, name: str) -> ModelSpec:
+        return self.models.get(name, ModelSpec())
+
+    def ga_settings(self, **overrides):
+        """The GA profile with the case's seed and any CLI overrides applied."""
+        from .ga import load_profile
+
+        settings = load_profile(self.ga.profile)
+        if self.ga.seed is not None:
+            settings = settings.replace(seed=self.ga.seed)
+        changes = {k: v for k, v in overrides.items() if v is not None}
+        return settings.replace(**changes) if changes else settings
+
+
+class _Reader:
+    """Collects every problem of one file instead of stopping at the first."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.problems: list[str] = []
+
+    def problem(self, key: str, text: str) -> None:
+        self.problems.append(f"{self.source}: {key}: {text}")
+
+    def section(self, data: Any, key: str, allowed: set[str], required: set[str]) -> dict:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            self.problem(key or "(top level)", f"must be a mapping, got {type(data).__name__}")
+            return {}
+        prefix = f"{key}." if key else ""
+        for k in data:
+            if k not in allowed:
+                self.problem(
+                    f"{prefix}{k}", f"unknown key; allowed here: {', '.join(sorted(allowed))}"
+                )
+        for k in sorted(required - set(data)):
+            self.problem(f"{prefix}{k}", "missing required key")
+        return data
+
+    def value(
+        self,
+        data: dict,
+        key: str,
+        path: str,
+        kind: type | tuple,
+        default: Any = None,
+        check: Callable[[Any], str | None] | None = None,
+    ) -> Any:
+        if key not in data:
+            return default
+        v = data[key]
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if float in kinds and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if isinstance(v, bool) and bool not in kinds or not isinstance(v, kinds):
+            names = " or ".join(k.__name__ for k in kinds)
+            self.problem(path, f"must be {names}, got {v!r} ({type(v).__name__})")
+            return default
+        if check is not None:
+            msg = check(v)
+            if msg:
+                self.problem(path, f"{msg}, got {v!r}")
+                return default
+        return v
+
+
+def _positive(v):
+    return None if v > 0 else "must be > 0"
+
+
+def _non_negative(v):
+    return None if v >= 0 else "must be >= 0"
+
+
+def _between(lo, hi):
+    return lambda v: None if lo <= v <= hi else f"must be between {lo} and {hi}"
+
+
+def _one_of(options):
+    return lambda v: None if v in options else f"must be one of {', '.join(options)}"
+
+
+def _bounds_pair(r: _Reader, v: Any, path: str) -> tuple[float, float] | None:
+    ok = (
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+    )
+    if not ok:
+        r.problem(path, f"must be a list [low, high] of two numbers, got {v!r}")
+        return None
+    if not v[0] < v[1]:
+        r.problem(path, f"low must be < high, got {v!r}")
+        return None
+    return (float(v[0]), float(v[1]))
+
+
+def _schedule(r: _Reader, data: Any, key: str) -> SpeedSchedule | None:
+    fields = {"low_cas_kt", "transition_altitude_ft", "cas_kt", "mach"}
+    d = r.section(data, key, fields, fields)
+    vals = {
+        "low_cas_kt": r.value(d, "low_cas_kt", f"{key}.low_cas_kt", float, None, _between(80, 450)),
+        "transition_altitude_ft": r.value(
+            d, "transition_altitude_ft", f"{key}.transition_altitude_ft", float, None,
+            _between(0, 20000),
+        ),
+        "cas_kt": r.value(d, "cas_kt", f"{key}.cas_kt", float, None, _between(80, 450)),
+        "mach": r.value(d, "mach", f"{key}.mach", float, None, _between(0.1, 0.95)),
+    }
+    if any(v is None for v in vals.values()):
+        return None
+    return SpeedSchedule(**vals)
+
+
+def _path(r: _Reader, d: dict, key: str, path: str, base: Path, required: bool) -> Path | None:
+    v = r.value(d, key, path, str)
+    if v is None:
+        return None
+    p = (base / v).resolve() if not Path(v).is_absolute() else Path(v)
+    if required and not p.exists():
+        r.problem(path, f"file not found: {p}")
+    return p
+
+
+def load_case(path: str | Path) -> Case:
+    """Load and validate a case file; raise :class:`ConfigError` listing every problem."""
+    from .artefacts import sha256_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: config file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise InputError(f"{path}: not valid YAML: {exc}") from None
+    r = _Reader(str(path))
+    base = path.resolve().parent
+    top = r.section(
+        raw,
+        "",
+        {"case", "method", "aircraft", "engines", "data", "schedules", "ga", "drag",
+         "descent", "predict", "models"},
+        {"case", "aircraft", "engines", "data", "schedules"},
+    )
+
+    case_name = r.value(top, "case", "case", str, None,
+                        lambda v: None if v and "/" not in v else "must be a non-empty name")
+    method = r.value(top, "method", "method", str, "improved", _one_of(METHODS))
+
+    a = r.section(top.get("aircraft"), "aircraft",
+                  {"name", "wing_area_m2", "sweep_deg", "thickness_to_chord", "mtow_kg",
+                   "mzfw_kg"},
+                  {"name", "wing_area_m2", "sweep_deg", "thickness_to_chord", "mtow_kg",
+                   "mzfw_kg"})
+    aircraft = dict(
+        name=r.value(a, "name", "aircraft.name", str),
+        wing_area_m2=r.value(a, "wing_area_m2", "aircraft.wing_area_m2", float, None, _positive),
+        sweep_deg=r.value(a, "sweep_deg", "aircraft.sweep_deg", float, None, _between(0, 60)),
+        thickness_to_chord=r.value(a, "thickness_to_chord", "aircraft.thickness_to_chord", float,
+                                   None, _between(0.01, 0.3)),
+        mtow_kg=r.value(a, "mtow_kg", "aircraft.mtow_kg", float, None, _positive),
+        mzfw_kg=r.value(a, "mzfw_kg", "aircraft.mzfw_kg", float, None, _positive),
+    )
+
+    e = r.section(top.get("engines"), "engines",
+                  {"name", "count", "takeoff_thrust_lbf", "reference_point_thrust_lbf",
+                   "reference_point", "scaling", "reference_engine"},
+                  {"name", "count", "takeoff_thrust_lbf", "reference_engine"})
+    rp = r.section(e.get("reference_point"), "engines.reference_point",
+                   {"mach", "altitude_ft"}, set())
+    re_ = r.section(e.get("reference_engine"), "engines.reference_engine",
+                    {"name", "takeoff_thrust_lbf"}, {"name", "takeoff_thrust_lbf"})
+    scaling = r.value(e, "scaling", "engines.scaling", str, "takeoff", _one_of(SCALINGS))
+    ref_thrust = r.value(e, "reference_point_thrust_lbf", "engines.reference_point_thrust_lbf",
+                         float, None, _positive)
+    if scaling != "takeoff" and ref_thrust is None and "reference_point_thrust_lbf" not in e:
+        r.problem("engines.reference_point_thrust_lbf",
+                  f"required when engines.scaling is {scaling!r}")
+    engines = dict(
+        name=r.value(e, "name", "engines.name", str),
+        count=r.value(e, "count", "engines.count", int, None, _between(1, 8)),
+        takeoff_thrust_lbf=r.value(e, "takeoff_thrust_lbf", "engines.takeoff_thrust_lbf", float,
+                                   None, _positive),
+        reference_point_thrust_lbf=ref_thrust,
+        reference_mach=r.value(rp, "mach", "engines.reference_point.mach", float, 0.8,
+                               _between(0.0, 0.95)),
+        reference_altitude_ft=r.value(rp, "altitude_ft", "engines.reference_point.altitude_ft",
+                                      float, 35000.0, _between(1000, 60000)),
+        scaling=scaling,
+        reference_name=r.value(re_, "name", "engines.reference_engine.name", str),
+        reference_takeoff_thrust_lbf=r.value(
+            re_, "takeoff_thrust_lbf", "engines.reference_engine.takeoff_thrust_lbf", float,
+            None, _positive),
+    )
+
+    d = r.section(top.get("data"), "data", {"thrust", "climb", "descent", "truth"},
+                  {"thrust", "climb", "descent"})
+    data = dict(
+        thrust=_path(r, d, "thrust", "data.thrust", base, True),
+        climb=_path(r, d, "climb", "data.climb", base, True),
+        descent=_path(r, d, "descent", "data.descent", base, True),
+        truth=_path(r, d, "truth", "data.truth", base, True),
+    )
+
+    s = r.section(top.get("schedules"), "schedules", {"climb", "descent"}, {"climb", "descent"})
+    climb_schedule = _schedule(r, s.get("climb"), "schedules.climb") if "climb" in s else None
+    descent_schedule = (
+        _schedule(r, s.get("descent"), "schedules.descent") if "descent" in s else None
+    )
+
+    g = r.section(top.get("ga"), "ga", {"profile", "seed"}, set())
+    profile = _path(r, g, "profile", "ga.profile", base, True) or (
+        Path(__file__).resolve().parent.parent / "configs" / "ga" / "fast.yaml"
+    )
+    seed = r.value(g, "seed", "ga.seed", int, None, _non_negative)
+
+    dr = r.section(top.get("drag"), "drag", {"model", "rate_source", "altitude_degree"}, set())
+    drag_altitude_degree = r.value(dr, "altitude_degree", "drag.altitude_degree", int, 3,
+                                   _between(0, 6))
+    drag_model = r.value(dr, "model", "drag.model", str, "ccdrdp", _one_of(DRAG_MODELS))
+    rate_source = r.value(dr, "rate_source", "drag.rate_source", str, "auto",
+                          _one_of(RATE_SOURCES))
+
+    de = r.section(top.get("descent"), "descent", {"throttle", "throttle_fixed", "weight_kg"},
+                   set())
+    descent_weight_kg = r.value(de, "weight_kg", "descent.weight_kg", float, None, _positive)
+    throttle = r.value(de, "throttle", "descent.throttle", str, "fitted", _one_of(THROTTLES))
+    throttle_fixed = r.value(de, "throttle_fixed", "descent.throttle_fixed", float, 0.1,
+                             _between(0.0, 1.0))
+
+    pr = r.section(top.get("predict"), "predict", {"step_ft"}, set())
+    step_ft = r.value(pr, "step_ft", "predict.step_ft", float, 50.0, _between(1.0, 1000.0))
+
+    models: dict[str, ModelSpec] = {}
+    m = r.section(top.get("models"), "models", set(MODEL_NAMES), set())
+    for name, spec in m.items():
+        if name not in MODEL_NAMES:
+            continue
+        allowed = {"bounds", "coefficient_bounds", "on_bound"} | (
+            {"degrees"} if name == "thrust" else set())
+        ms = r.section(spec, f"models.{name}", allowed, set())
+        degrees = None
+        if "degrees" in ms:
+            dg = ms["degrees"]
+            if (isinstance(dg, list) and len(dg) == 2
+                    and all(isinstance(x, int) and not isinstance(x, bool) and 1 <= x <= 6
+                            for x in dg)):
+                degrees = (dg[0], dg[1])
+            else:
+                r.problem(f"models.{name}.degrees",
+                          f"must be [mach_degree, altitude_degree], integers 1..6, got {dg!r}")
+        on_bound = r.value(ms, "on_bound", f"models.{name}.on_bound", str, "error",
+                           _one_of(("error", "warn")))
+        bounds = (-1.0, 1.0)
+        if "bounds" in ms:
+            bounds = _bounds_pair(r, ms["bounds"], f"models.{name}.bounds") or bounds
+        coef_bounds = {}
+        cb = r.section(ms.get("coefficient_bounds"), f"models.{name}.coefficient_bounds",
+                       set(ms.get("coefficient_bounds") or {}), set())
+        for coef, pair in cb.items():
+            pb = _bounds_pair(r, pair, f"models.{name}.coefficient_bounds.{coef}")
+            if pb:
+                coef_bounds[str(coef)] = pb
+        models[name] = ModelSpec(bounds=bounds, coefficient_bounds=coef_bounds,
+                                 on_bound=on_bound, degrees=degrees)
+
+    if aircraft["mtow_kg"] and aircraft["mzfw_kg"] and aircraft["mzfw_kg"] >= aircraft["mtow_kg"]:
+        r.problem("aircraft.mzfw_kg",
+                  f"must be < aircraft.mtow_kg ({aircraft['mtow_kg']:g}), "
+                  f"got {aircraft['mzfw_kg']:g}")
+
+    if r.problems:
+        raise ConfigError(r.problems)
+    return Case(
+        path=path,
+        case=case_name,
+        method=method,
+        aircraft=Aircraft(**aircraft),
+        engines=Engines(**engines),
+        data=DataPaths(**data),
+        climb_schedule=climb_schedule,
+        descent_schedule=descent_schedule,
+        ga=GAChoice(profile=profile, seed=seed),
+        drag_model=drag_model,
+        rate_source=rate_source,
+        drag_altitude_degree=drag_altitude_degree,
+        throttle=throttle,
+        throttle_fixed=throttle_fixed,
+        descent_weight_kg=descent_weight_kg,
+        step_ft=step_ft,
+        models=models,
+        sha256=sha256_file(path),
+    )

@@ -1,0 +1,1 @@
+"""The APM's models: design matrices, evaluation, derivatives, serialisation."""

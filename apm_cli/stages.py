@@ -1,0 +1,511 @@
+"""One library function per pipeline stage: read inputs, fit or predict, write artefacts.
+
+Each stage returns a small summary dict (what the CLI prints) and writes its
+artefacts atomically into the case's build folder. Nothing here imports typer
+or rich.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import artefacts as art
+from . import atmosphere as isa
+from . import ga, physics, predict
+from .config import Case
+from .errors import InputError
+from .models import altitude as alt
+from .models import drag as dragm
+from .models import fitting
+from .models import throttle as throttlem
+from .models import thrust as thr
+from .models import velocity as vel
+from .units import ft_min_to_m_s, ft_to_m, kt_to_m_s, lbf_to_n, m_s_to_kt, m_to_ft, n_to_lbf
+
+
+def _ga_summary(fit: fitting.LinearFit | None, result: ga.GAResult | None = None) -> dict:
+    r = result if result is not None else fit.result
+    return {"solver": r.solver, "gap": r.gap, "certificate_mse": r.certificate_mse,
+            "ga_mse": r.mse, "runs": len(r.run_mse), "wall_time_s": r.wall_time_s}
+
+
+def _write_history(out: Path, name: str, results: dict[str, ga.GAResult]) -> None:
+    """Best MSE per generation of each fit, for the report's convergence plot."""
+    cols: dict[str, np.ndarray] = {}
+    for key, r in results.items():
+        h = np.asarray(r.history, dtype=float)
+        if h.size == 0:
+            continue
+        cols[f"{key}_mse"] = h
+        if r.certificate_mse:
+            cols[f"{key}_gap"] = (h - r.certificate_mse) / r.certificate_mse
+    if not cols:
+        return
+    n = max(v.size for v in cols.values())
+    padded = {k: np.pad(v, (0, n - v.size), constant_values=np.nan) for k, v in cols.items()}
+    padded = {"generation": np.arange(1, n + 1, dtype=float), **padded}
+    art.write_parquet(out / f"{name}_history.parquet", padded)
+
+
+# --- fit-thrust ----------------------------------------------------------------------
+
+
+def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
+    """Eq. (4) fitted to the reference engine's table, and its scaling to the case."""
+    started = time.time()
+    table = art.read_table(case.data.thrust, "thrust")
+    m, h, t = table["mach"], table["altitude_ft"], table["thrust_lbf"]
+    sc = thr.DEFAULT_SCALES
+    degrees = case.model("thrust").degrees or thr.EQ4_DEGREES
+    X = thr.thrust_design(m, h * sc["altitude_ft"], degrees)
+    fit = fitting.fit_linear(X, t * sc["thrust_lbf"], thr.thrust_names(degrees),
+                             case.model("thrust"), settings, progress, "thrust")
+    base = thr.ThrustModel(fit.coef, sc, (float(m.min()), float(m.max())),
+                           (float(h.min()), float(h.max())), "takeoff", 1.0, 1.0, 35000.0, 1,
+                           degrees)
+    model = base.for_engines(case.engines)
+    pred = base.reference_thrust_lbf(m, h)
+    met = fitting.metrics(pred - t, t)
+    record = {
+        "stage": "fit-thrust",
+        "model": "thrust",
+        "equation": "4" if degrees == (2, 1) else "4 (generalised)",
+        "expression": thr.thrust_form(degrees),
+        "degrees": list(degrees),
+        "normalisation": sc,
+        **fit.record(),
+        "valid": {"mach": list(base.mach_range), "altitude_ft": list(base.altitude_range_ft)},
+        "metrics": {**met, "unit": "lbf^2"},
+        "reference_engine": case.engines.reference_name,
+        "engines": case.engines.name,
+        "scaling": model.scaling_record(),
+        "sea_level_static_lbf": float(base.reference_thrust_lbf(0.0, 0.0)),
+        "bound_warnings": fit.bound_warnings,
+        "provenance": art.provenance(case.path, [case.data.thrust], started),
+    }
+    art.write_json(out / "thrust.json", record)
+    art.write_parquet(out / "thrust_residuals.parquet",
+                      {"mach": m, "altitude_ft": h, "thrust_lbf": t, "thrust_model_lbf": pred,
+                       "residual_lbf": pred - t})
+    _write_history(out, "thrust", {"thrust": fit.result})
+    return {"stage": "fit-thrust", "fits": {"thrust": {**met, "unit": "lbf^2",
+                                                       **_ga_summary(fit)}}}
+
+
+def load_thrust(case: Case, out: Path) -> thr.ThrustModel:
+    rec = art.read_json(out / "thrust.json", "fit-thrust")
+    return thr.ThrustModel.from_record(rec, case.engines)
+
+
+# --- fit-altitude ----------------------------------------------------------------------
+
+
+def fit_altitude(case: Case, out: Path, settings, progress=None) -> dict:
+    """Climb and descent altitude models (Eqs. 14/17, or the crossover-aware form)."""
+    started = time.time()
+    climb = art.read_table(case.data.climb, "climb")
+    descent = art.read_table(case.data.descent, "descent")
+    summary: dict = {"stage": "fit-altitude", "method": case.method, "fits": {}}
+    histories = {}
+    for phase, table, schedule in (("climb", climb, case.climb_schedule),
+                                   ("descent", descent, case.descent_schedule)):
+        name = f"altitude_{phase}"
+        spec = case.model(name)
+        if case.method == "paper":
+            cls = alt.PaperClimbAltitude if phase == "climb" else alt.PaperDescentAltitude
+            model, fit = cls.fit(table, spec, settings, progress)
+        else:
+            model, fit = alt.PiecewiseTime.fit(
+                table, m_to_ft(schedule.crossover_altitude_m), spec, settings, progress, name,
+                use_weight=phase == "climb")
+        w = table["weight_kg"] if phase == "climb" else np.zeros_like(table["altitude_ft"])
+        h_model = model.altitude_ft(table["time_min"], w, allow_extrapolation=True)
+        met_h = fitting.metrics(h_model - table["altitude_ft"], table["altitude_ft"])
+        roc = model.roc_at(w, table["altitude_ft"], table["time_min"])
+        rate_col = "roc_ft_min" if phase == "climb" else "rod_ft_min"
+        record = {
+            "stage": "fit-altitude",
+            "model": name,
+            "method": case.method,
+            **model.record(),
+            **fit.record(),
+            "metrics": {**met_h, "unit": "ft^2"},
+            "bound_warnings": fit.bound_warnings,
+            "provenance": art.provenance(case.path, [case.data.climb, case.data.descent],
+                                         started),
+        }
+        cols = {"weight_kg": w, "altitude_ft": table["altitude_ft"],
+                "time_min": table["time_min"], "altitude_model_ft": h_model,
+                "residual_ft": h_model - table["altitude_ft"], "rate_model_ft_min": roc}
+        if isinstance(model, alt.PiecewiseTime):
+            t_model = model.time_min(table["altitude_ft"], w)
+            cols["time_model_min"] = t_model
+            record["metrics_time"] = {**fitting.metrics(t_model - table["time_min"],
+                                                        table["time_min"]), "unit": "min^2"}
+        if rate_col in table:
+            cols[rate_col] = table[rate_col]
+            record["metrics_rate_vs_table"] = {
+                **fitting.metrics(roc - table[rate_col], table[rate_col]), "unit": "(ft/min)^2"}
+        art.write_json(out / f"{name}.json", record)
+        art.write_parquet(out / f"{name}_residuals.parquet", cols)
+        summary["fits"][name] = {**met_h, "unit": "ft^2", **_ga_summary(fit)}
+        histories[name] = fit.result
+    _write_history(out, "altitude", histories)
+    return summary
+
+
+def load_altitude(out: Path, phase: str):
+    return alt.from_record(art.read_json(out / f"altitude_{phase}.json", "fit-altitude"))
+
+
+# --- fit-velocity ------------------------------------------------------------------------
+
+
+def _table_tas_kt(table, schedule) -> np.ndarray:
+    if "tas_kt" in table:
+        return table["tas_kt"]
+    return m_s_to_kt(schedule.tas_m_s(ft_to_m(table["altitude_ft"])))
+
+
+def fit_velocity(case: Case, out: Path, settings, progress=None) -> dict:
+    """TAS models: Eq. (16)/(19) for ``paper``, the exact schedule for ``improved``."""
+    started = time.time()
+    summary: dict = {"stage": "fit-velocity", "method": case.method, "fits": {}}
+    histories = {}
+    for phase, path, kind, schedule, names in (
+        ("climb", case.data.climb, "climb", case.climb_schedule, ("a10", "b10")),
+        ("descent", case.data.descent, "descent", case.descent_schedule, ("a12", "b12")),
+    ):
+        name = f"velocity_{phase}"
+        table = art.read_table(path, kind)
+        h_ft, idx = np.unique(table["altitude_ft"], return_index=True)
+        v_ref = kt_to_m_s(_table_tas_kt(table, schedule)[idx])
+        record = {"stage": "fit-velocity", "model": name, "method": case.method,
+                  "tas_source": "table tas_kt" if "tas_kt" in table else "schedule"}
+        if case.method == "paper":
+            model, fits, _ = vel.LinearVelocity.fit(h_ft, m_s_to_kt(v_ref), schedule,
+                                                    case.model(name), settings, progress, name,
+                                                    names)
+            record["fits"] = [f.record() for f in fits]
+            record["bound_warnings"] = [w for f in fits for w in f.bound_warnings]
+            ga_sum = _ga_summary(fits[0])
+            ga_sum["gap"] = max(f.result.gap or 0.0 for f in fits)
+            for i, f in enumerate(fits):
+                histories[f"{name}_{i}"] = f.result
+        else:
+            model = vel.ScheduleVelocity(schedule)
+            ga_sum = {"solver": "exact schedule", "gap": None}
+        v_model = model.tas_m_s(ft_to_m(h_ft))
+        met = fitting.metrics(v_model - v_ref, v_ref)
+        record.update(model.record())
+        record["metrics"] = {**met, "unit": "(m/s)^2"}
+        record["provenance"] = art.provenance(case.path, [path], started)
+        art.write_json(out / f"{name}.json", record)
+        art.write_parquet(out / f"{name}_residuals.parquet",
+                          {"altitude_ft": h_ft, "tas_m_s": v_ref, "tas_model_m_s": v_model,
+                           "residual_m_s": v_model - v_ref})
+        summary["fits"][name] = {**met, "unit": "(m/s)^2", **ga_sum}
+    _write_history(out, "velocity", histories)
+    return summary
+
+
+def load_velocity(out: Path, phase: str):
+    return vel.from_record(art.read_json(out / f"velocity_{phase}.json", "fit-velocity"))
+
+
+# --- derive-drag -------------------------------------------------------------------------
+
+
+def mass_along_climb(case: Case, table) -> np.ndarray:
+    """Mass [kg] at each table point: the initial weight (``paper``), less the fuel
+    burnt so far where the table has ``fuel_kg`` (``improved``)."""
+    w = table["weight_kg"]
+    if case.method == "improved" and "fuel_kg" in table:
+        return w - table["fuel_kg"]
+    return w.copy()
+
+
+def derive_drag(case: Case, out: Path) -> dict:
+    """C_L and C_D at every climb point from the energy and lift equations."""
+    started = time.time()
+    table = art.read_table(case.data.climb, "climb")
+    thrust = load_thrust(case, out)
+    altitude = load_altitude(out, "climb")
+    velocity = load_velocity(out, "climb")
+    points = derive_points(case, table, thrust, altitude, velocity)
+    truth = load_truth(case)
+    if truth is not None:
+        points.update(truth_columns(case, points, truth))
+    keep = points.pop("keep")
+    reasons = points.pop("reason")
+    dropped = [
+        {"weight_kg": float(points["weight_kg"][i]), "altitude_ft": float(points["altitude_ft"][i]),
+         "reason": reasons[i]}
+        for i in np.flatnonzero(~keep)
+    ]
+    kept = {k: np.asarray(v)[keep] for k, v in points.items()}
+    meta = {"stage": "derive-drag", "method": case.method, "dropped": dropped,
+            "provenance": art.provenance(case.path, [case.data.climb, out / "thrust.json",
+                                                     out / "altitude_climb.json",
+                                                     out / "velocity_climb.json"], started)}
+    art.write_parquet(out / "drag_points.parquet", kept, meta)
+    summary = {"stage": "derive-drag", "method": case.method, "points": int(keep.sum()),
+               "dropped": dropped, "cl_range": _rng(kept["cl"]), "cd_range": _rng(kept["cd"]),
+               "mach_range": _rng(kept["mach"])}
+    if "cd_truth" in kept:
+        d = kept["cd"] - kept["cd_truth"]
+        summary["truth"] = {
+            "cd_rms_error": float(np.sqrt(np.mean(d**2))),
+            "cd_mean_error": float(np.mean(d)),
+            "thrust_error_rms_pct": float(np.sqrt(np.mean(kept["thrust_error_pct"] ** 2))),
+            "cd_from_thrust_error_rms": float(np.sqrt(np.mean(kept["cd_thrust_error"] ** 2))),
+        }
+    return summary
+
+
+def _rng(x) -> list[float]:
+    return [float(np.min(x)), float(np.max(x))] if np.size(x) else [float("nan")] * 2
+
+
+def derive_points(case: Case, table, thrust, altitude, velocity) -> dict:
+    """Solve Eqs. (1)-(3) at each climb point; flag the points that cannot be used."""
+    n = table["altitude_ft"].size
+    h_ft, w, t = table["altitude_ft"], table["weight_kg"], table["time_min"]
+    h_m = ft_to_m(h_ft)
+    reason = [""] * n
+    keep = np.ones(n, dtype=bool)
+    # Points outside a model's fitted range are reported and dropped, never used.
+    roc = np.full(n, np.nan)
+    tas = np.full(n, np.nan)
+    dvdh = np.full(n, np.nan)
+    table_rates = case.uses_table_rates(table)
+    if table_rates and "roc_ft_min" not in table:
+        raise InputError(f"{case.data.climb}: drag.rate_source is 'table' but the table has no "
+                         "roc_ft_min column; use 'model' or 'auto'")
+    for i in range(n):
+        try:
+            roc[i] = (table["roc_ft_min"][i] if table_rates else
+                      altitude.roc_at(w[i:i + 1], h_ft[i:i + 1], t[i:i + 1])[0])
+            tas[i] = velocity.tas_m_s(h_m[i:i + 1])[0]
+            dvdh[i] = velocity.dtas_dh(h_m[i:i + 1])[0]
+        except InputError as exc:
+            keep[i] = False
+            reason[i] = f"outside a model's range: {exc}"
+    ok = keep
+    mass = mass_along_climb(case, table)
+    a = isa.speed_of_sound_m_s(h_m)
+    mach = np.where(ok, tas / a, np.nan)
+    factor = isa.energy_share_factor(np.where(ok, tas, 1.0), np.where(ok, dvdh, 0.0))
+    thrust_n = np.full(n, np.nan)
+    try:
+        thrust_n[ok] = thrust.thrust_n(mach[ok], h_m[ok], 1.0)
+    except InputError as exc:
+        raise InputError(f"derive-drag: {exc}") from None
+    roc_m_s = ft_min_to_m_s(roc)
+    q = isa.dynamic_pressure_pa(np.where(ok, mach, 0.0), h_m)
+    s = case.aircraft.wing_area_m2
+    safe_tas = np.where(ok, tas, 1.0)
+    gamma = physics.flight_path_angle_rad(np.where(ok, roc_m_s, 0.0), safe_tas)
+    drag_n = physics.drag_from_climb_n(thrust_n, mass, safe_tas, roc_m_s, factor)
+    cl = physics.lift_coefficient(mass, gamma, np.where(ok, q, 1.0), s)
+    cd = drag_n / (np.where(ok, q, 1.0) * s)
+    for i in np.flatnonzero(ok):
+        if not roc[i] > 0:
+            keep[i] = False
+            reason[i] = (f"rate of climb {roc[i]:.0f} ft/min from the altitude model is not "
+                         "positive: thrust below drag in climb")
+        elif not (cd[i] > 0 and cl[i] > 0):
+            keep[i] = False
+            reason[i] = f"non-physical coefficients C_L={cl[i]:.4f}, C_D={cd[i]:.4f}"
+    return {
+        "weight_kg": w, "mass_kg": mass, "altitude_ft": h_ft, "time_min": t, "mach": mach,
+        "tas_m_s": tas, "roc_ft_min": roc, "climb_factor": factor, "thrust_n": thrust_n,
+        "drag_n": drag_n, "cl": cl, "cd": cd, "dynamic_pressure_pa": q, "keep": keep,
+        "reason": reason, "rate_from_table": np.full(n, float(table_rates)),
+    }
+
+
+def load_truth(case: Case) -> dict | None:
+    """The truth tables that generated the bundled data, when the case names them."""
+    folder = case.data.truth
+    if folder is None or not (folder / "drag_polar.parquet").exists():
+        return None
+    truth = {}
+    for name in ("drag_polar", "thrust", "climb_weight", "descent_truth"):
+        p = folder / f"{name}.parquet"
+        if p.exists():
+            truth[name] = art.read_parquet(p)[0]
+    return truth
+
+
+def truth_cd(truth: dict, cl, mach) -> np.ndarray:
+    """C_D of the truth polar at (C_L, M), interpolated on its grid."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    g = truth["drag_polar"]
+    ms, cls_ = np.unique(g["mach"]), np.unique(g["cl"])
+    order = np.lexsort((g["cl"], g["mach"]))
+    grid = np.asarray(g["cd"])[order].reshape(ms.size, cls_.size)
+    f = RegularGridInterpolator((ms, cls_), grid, bounds_error=False, fill_value=None)
+    return f(np.stack([np.asarray(mach, float), np.asarray(cl, float)], axis=-1))
+
+
+def truth_thrust_n(case: Case, truth: dict, mach, altitude_ft, column="thrust_climb_n"):
+    """Total thrust of the real engines [N] at (M, h), from the truth grid."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    g = truth["thrust"]
+    ms, hs = np.unique(g["mach"]), np.unique(g["altitude_ft"])
+    order = np.lexsort((g["altitude_ft"], g["mach"]))
+    grid = np.asarray(g[column])[order].reshape(ms.size, hs.size)
+    f = RegularGridInterpolator((ms, hs), grid, bounds_error=False, fill_value=None)
+    return case.engines.count * f(np.stack([np.asarray(mach, float),
+                                            np.asarray(altitude_ft, float)], axis=-1))
+
+
+def truth_columns(case: Case, points: dict, truth: dict) -> dict:
+    """Where the truth is known: its C_D at the derived (C_L, M), and the thrust error
+    that the derived polar absorbs."""
+    cl, mach, h = points["cl"], points["mach"], points["altitude_ft"]
+    ok = points["keep"]
+    cd_t = np.full(cl.shape, np.nan)
+    cd_t[ok] = truth_cd(truth, cl[ok], mach[ok])
+    # The real engines' thrust at each table row: the generator's own value along the
+    # climb (its climb rating depends on the rate of climb), else the truth grid.
+    t_true = np.full(cl.shape, np.nan)
+    m_true = np.full(cl.shape, np.nan)
+    cw = truth.get("climb_weight")
+    if cw is not None:
+        key = {(float(a), float(b)): i for i, (a, b) in
+               enumerate(zip(cw["weight_kg"], cw["altitude_ft"], strict=True))}
+        idx = np.array([key.get((float(a), float(b)), -1)
+                        for a, b in zip(points["weight_kg"], h, strict=True)])
+        has = idx >= 0
+        t_true[has] = np.asarray(cw["thrust_n"])[idx[has]]
+        m_true[has] = np.asarray(cw["mass_kg"])[idx[has]]
+    else:
+        t_true[ok] = truth_thrust_n(case, truth, mach[ok], h[ok])
+    q_s = points["dynamic_pressure_pa"] * case.aircraft.wing_area_m2
+    return {"cd_truth": cd_t, "thrust_truth_n": t_true, "mass_truth_kg": m_true,
+            "thrust_error_pct": 100 * (points["thrust_n"] - t_true) / t_true,
+            "cd_thrust_error": (points["thrust_n"] - t_true) / q_s}
+
+
+# --- fit-drag ----------------------------------------------------------------------------
+
+
+def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
+    """CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8)."""
+    started = time.time()
+    cols, meta = art.read_parquet(out / "drag_points.parquet", "derive-drag")
+    cl, mach, cd = cols["cl"], cols["mach"], cols["cd"]
+    if cl.size < 15:
+        raise InputError(f"fit-drag: only {cl.size} usable drag points; need at least 15")
+    cl_range, m_range = (float(cl.min()), float(cl.max())), (float(mach.min()), float(mach.max()))
+    h = cols["altitude_ft"]
+    h_x = m_to_ft(case.climb_schedule.crossover_altitude_m)
+    h_range = (float(h_x), float(max(h.max(), h_x + 1.0)))
+    polars, summary_fits, results = {}, {}, {}
+    degree = case.drag_altitude_degree if case.method == "improved" else 0
+    forms = [("ccdrdp", degree), ("ccdp", 0)]
+    if degree:
+        forms.append(("ccdrdp", 0))  # Eq. 13 alone, to measure what the altitude terms buy
+    for form, deg in forms:
+        proto = dragm.DragPolar(form, np.zeros(0), cl_range, m_range, deg, h_range)
+        design = dragm.ccdrdp_design(cl, mach) if form == "ccdrdp" else dragm.ccdp_design(cl, mach)
+        if deg:
+            design = np.hstack([design, dragm.altitude_design(h, h_range, deg)])
+        fit = fitting.fit_linear(design, cd, proto.names, case.model("drag"), settings,
+                                 progress, "drag")
+        polar = dragm.DragPolar(form, fit.coef, cl_range, m_range, deg, h_range)
+        met = fitting.metrics(polar.cd(cl, mach, h) - cd, cd)
+        key = form if (deg or not degree or form != "ccdrdp") else "ccdrdp_eq13"
+        polars[key] = {**polar.record(), **fit.record(), "metrics": met,
+                       "bound_warnings": fit.bound_warnings}
+        summary_fits[key] = {**met, "unit": "-", **_ga_summary(fit)}
+        results[key] = fit.result
+    lo, hi = case.model("drag").bounds_for(dragm.SCDP_NAMES)
+    res = ga.minimize(dragm.ScdpObjective(cl, mach, cd), np.array(lo), np.array(hi), settings,
+                      progress)
+    polar = dragm.DragPolar("scdp", np.asarray(res.coef), cl_range, m_range)
+    met = fitting.metrics(polar.cd(cl, mach) - cd, cd)
+    polars["scdp"] = {**polar.record(), "solver": res.to_dict(dragm.SCDP_NAMES), "metrics": met}
+    summary_fits["scdp"] = {**met, "unit": "-", **_ga_summary(None, res)}
+    results["scdp"] = res
+    record = {"stage": "fit-drag", "method": case.method, "selected": case.drag_model,
+              "polars": polars,
+              "provenance": art.provenance(case.path, [out / "drag_points.parquet"], started)}
+    fig = {"mach": mach, "cl": cl, "altitude_ft": h, "cd_derived": cd}
+    for form, rec in polars.items():
+        fig[f"cd_{form}"] = dragm.DragPolar.from_record(rec).cd(cl, mach, h)
+    if "cd_truth" in cols:
+        fig["cd_truth"] = cols["cd_truth"]
+        for form in polars:
+            d = fig[f"cd_{form}"] - cols["cd_truth"]
+            polars[form]["truth_rms_error"] = float(np.sqrt(np.mean(d**2)))
+    art.write_json(out / "drag.json", record)
+    art.write_parquet(out / "drag_fit.parquet", fig)
+    _write_history(out, "drag", results)
+    return {"stage": "fit-drag", "selected": case.drag_model, "fits": summary_fits}
+
+
+def load_polar(case: Case, out: Path, form: str | None = None) -> dragm.DragPolar:
+    rec = art.read_json(out / "drag.json", "fit-drag")
+    return dragm.DragPolar.from_record(rec["polars"][form or case.drag_model])
+
+
+# --- predict-climb / predict-descent -----------------------------------------------------
+
+
+def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None = None,
+                  write: bool = True) -> dict:
+    """Time to climb for every initial weight of the climb table."""
+    started = time.time()
+    table = art.read_table(case.data.climb, "climb")
+    model = predict.ClimbModel.from_stage(case, out, form)
+    result = predict.predict_climb(case, model, table)
+    if strict and result["failures"]:
+        raise predict.PredictionError("; ".join(result["failures"]))
+    meta = {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
+            "errors": result["errors"], "failures": result["failures"],
+            "convergence": result["convergence"],
+            "provenance": art.provenance(case.path, [case.data.climb, out / "drag.json",
+                                                     out / "thrust.json"], started)}
+    if write:
+        art.write_parquet(out / "climb_prediction.parquet", result["columns"], meta)
+        art.write_json(out / "climb_errors.json", meta)
+    return {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
+            "errors": result["errors"], "failures": result["failures"],
+            "convergence": result["convergence"]}
+
+
+def predict_descent(case: Case, out: Path, settings, strict: bool = False, progress=None,
+                    form: str | None = None, write: bool = True) -> dict:
+    """Time to descend, with a throttle schedule beta_t(h) fitted by the GA or fixed."""
+    started = time.time()
+    table = art.read_table(case.data.descent, "descent")
+    model = predict.DescentModel.from_stage(case, out, table, form)
+    throttle, thr_record, res = throttlem.fit_or_fix(case, model, table, settings, progress)
+    result = predict.predict_descent(case, model, table, throttle)
+    if strict and result["failures"]:
+        raise predict.PredictionError("; ".join(result["failures"]))
+    meta = {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
+            "throttle": thr_record, "errors": result["errors"], "failures": result["failures"],
+            "convergence": result["convergence"], "weight_kg": model.weight_kg,
+            "provenance": art.provenance(case.path, [case.data.descent, out / "drag.json",
+                                                     out / "thrust.json"], started)}
+    if write:
+        art.write_parquet(out / "descent_prediction.parquet", result["columns"], meta)
+        art.write_json(out / "descent_errors.json", meta)
+        if res is not None:
+            _write_history(out, "throttle", {"throttle": res})
+    return {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
+            "throttle": thr_record, "errors": result["errors"], "failures": result["failures"],
+            "convergence": result["convergence"]}
+
+
+__all__ = ["fit_thrust", "fit_altitude", "fit_velocity", "derive_drag", "fit_drag",
+           "predict_climb", "predict_descent", "lbf_to_n", "n_to_lbf"]

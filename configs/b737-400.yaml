@@ -1,0 +1,66 @@
+# Boeing 737-400: the paper's aircraft (Table 1), with the bundled tables that
+# OpenAP generated (datasets/README.md). Every aircraft-specific number of the
+# pipeline lives in this file; a new aircraft is a new file like it.
+case: b737-400
+method: improved            # paper | improved (see README "Methods")
+
+aircraft:
+  name: Boeing 737-400
+  wing_area_m2: 91.04
+  sweep_deg: 25.0
+  thickness_to_chord: 0.1289
+  mtow_kg: 68038
+  mzfw_kg: 53070
+
+engines:
+  name: CFM56-3B-2
+  count: 2
+  takeoff_thrust_lbf: 22000          # sea-level static take-off, per engine
+  reference_point_thrust_lbf: 5040   # at the reference point, per engine
+  reference_point: {mach: 0.8, altitude_ft: 35000}
+  scaling: takeoff                   # takeoff | reference_point | interpolated
+  reference_engine:                  # the engine whose table fit-thrust fits
+    name: JT9D-7A
+    takeoff_thrust_lbf: 46150        # FAA type certificate E20EA, dry
+
+data:                                # relative to this file
+  thrust: ../datasets/jt9d-7a/thrust.parquet
+  climb: ../datasets/b737-400/climb.parquet
+  descent: ../datasets/b737-400/descent.parquet
+  truth: ../datasets/b737-400/truth
+
+schedules:
+  climb: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 280, mach: 0.74}
+  descent: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 250, mach: 0.74}
+
+ga:
+  profile: ga/fast.yaml              # relative to this file
+  seed: 2026
+
+drag:
+  model: ccdrdp                      # ccdrdp (Eq. 13) | scdp (Eq. 5) | ccdp (Eq. 8)
+
+descent:
+  throttle: fitted                   # fitted (GA, beta_t linear in h) | fixed
+  throttle_fixed: 0.1                # beta_t when throttle: fixed
+
+predict:
+  step_ft: 50.0
+
+models:                              # coefficient bounds in normalised units [-1, 1] unless set
+  thrust:
+    coefficient_bounds:
+      b2: [-2, 2]                    # this JT9D table's optimum is b2 = 1.22
+  altitude_climb:                    # Eq. 14 (method: paper) on these data: c9 = 4.4,
+    coefficient_bounds:              # d9 = -5.6, e9 = -7.6, f9 = 11.2 unconstrained;
+      c9: [-16, 16]                  # [-1, 1] would raise its MSE by 167%
+      d9: [-16, 16]
+      e9: [-16, 16]
+      f9: [-16, 16]
+  altitude_descent:                  # Eq. 17 (paper): c11 = 3.3 unconstrained
+    coefficient_bounds:
+      c11: [-8, 8]
+  drag:                              # Eq. 13's 15 terms are nearly collinear on climb data
+    on_bound: warn                   # (C_L and M move together along each climb): the
+                                     # unconstrained optimum has coefficients ~1e3 that buy
+                                     # <6% of MSE; the paper's [-1, 1] acts as regularisation

@@ -1,0 +1,623 @@
+"""Generate the reference "flight-manual" tables and their truth from openap 2.6.2.
+
+Run as ``python datasets/generate.py [--out DIR]`` (``make datasets``); needs the
+``datasets`` extra (``pip install .[datasets]``, which pins ``openap==2.6.2``).
+Deterministic: the same openap/numpy give bit-identical Parquet files. Every
+choice made here is documented in ``datasets/README.md``.
+
+Units: SI inside (m, s, kg, N, m/s); openap's own arguments are kt, ft, ft/min
+and kg, converted with openap's constants (``openap.aero.kts``, ``.ft``,
+``.fpm``) so that openap receives back exactly the SI value computed here.
+Table columns are converted with the exact international factors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+OPENAP_VERSION = "2.6.2"
+
+# Exact unit factors for the table columns.
+FT_M = 0.3048
+KT_M_S = 1852.0 / 3600.0
+LBF_N = 4.4482216152605
+NM_M = 1852.0
+G0 = 9.80665  # openap's g0, used by its lift equation too
+
+# B737-400 case (OpenAP type B734).
+AC = "B734"
+ENGINE = "CFM56-3B-2"
+CLIMB_START_FT = 1500.0
+CLIMB_CAS_LOW_KT = 250.0
+CLIMB_CAS_KT = 280.0
+CLIMB_MACH = 0.74
+ACCEL_ALT_FT = 10000.0
+CLIMB_LEVELS_FT = np.arange(10000.0, 36000.0 + 1.0, 1000.0)  # 27 levels
+CLIMB_WEIGHTS_KG = np.arange(37500.0, 62500.0 + 1.0, 2500.0)  # 11 weights
+DESCENT_TOP_FT = 37000.0
+DESCENT_END_FT = 1500.0
+DESCENT_MACH = 0.74
+DESCENT_CAS_KT = 250.0
+DESCENT_MASS_KG = 50000.0  # at top of descent; idle fuel burn included
+DESCENT_LEVELS_FT = np.arange(10000.0, 37000.0 + 1.0, 1000.0)  # 28 levels
+H_TROP_M = 11000.0
+
+# Integration: fixed-step classical RK4, altitude as the independent variable
+# (so that every table level and the crossover are hit exactly), velocity as the
+# independent variable of the level acceleration.
+STEP_FT = 100.0  # largest altitude step (each interval is split evenly)
+STEP_ACCEL_M_S = 0.5  # largest TAS step of the level acceleration
+EDGE_M = 1e-7  # stage altitudes are kept this far inside each interval
+
+# OpenAP's climb thrust depends on the rate of climb; the tabulated grids use a
+# fixed nominal rate (the trajectories use the actual one).
+JT9D_GRID_ROC_FT_MIN = 0.0
+TRUTH_GRID_ROC_FT_MIN = 2000.0
+
+# JT9D-7A figures (FAA TCDS E20EA; Svoboda's turbofan database) fed into
+# OpenAP's turbofan thrust model in place of an engine-table row.
+JT9D7A = {
+    "max_thrust_lbf": 46150.0,
+    "bpr": 5.1,
+    "cruise_thrust_lbf": 10830.0,
+    "cruise_mach": 0.85,
+    "cruise_alt_ft": 35000.0,
+}
+JT9D_HOST = ("B744", "JT9D-7F")  # openap Thrust object whose figures are replaced
+JT9D_MAX_CAS_KT = 500.0  # faster grid points are dropped (far beyond the 747's VMO)
+
+GRID_MACH = np.round(np.arange(19) * 0.05, 10)  # 0..0.9
+GRID_ALT_FT = np.arange(46) * 1000.0  # 0..45,000 ft
+POLAR_MACH = np.round(np.arange(0.30, 0.85 + 1e-9, 0.01), 10)
+POLAR_CL = np.round(np.arange(0.05, 1.0 + 1e-9, 0.01), 10)
+POLAR_ALT_FT = 30000.0
+
+
+# --------------------------------------------------------------------------- openap
+class OpenAP:
+    """The openap objects used, created once."""
+
+    def __init__(self) -> None:
+        import warnings
+
+        import openap
+        from openap import aero
+
+        got = version("openap")
+        if got != OPENAP_VERSION:
+            raise SystemExit(f"openap=={OPENAP_VERSION} is required, found {got}")
+        self.aero = aero
+        self.prop = openap.prop.aircraft(AC)
+        self.thrust = openap.Thrust(ac=AC, eng=ENGINE)
+        with warnings.catch_warnings():
+            # openap warns that its wave-drag term is "experimental"; it is used on purpose.
+            warnings.filterwarnings("ignore", message=".*[Ww]ave drag is experimental")
+            self.drag = openap.Drag(ac=AC, wave_drag=True)
+        self.fuel = openap.FuelFlow(ac=AC, eng=ENGINE)
+        self.n_eng = int(self.thrust.eng_number)
+        self.wing_area = float(self.prop["wing"]["area"])
+
+
+def _kt(v_m_s):
+    """m/s -> kt with openap's factor, for openap's arguments."""
+    from openap import aero
+
+    return v_m_s / aero.kts
+
+
+def _fpm(v_m_s):
+    from openap import aero
+
+    return v_m_s / aero.fpm
+
+
+# ------------------------------------------------------------------ ISA schedule
+# openap's ISA: T = T0 + beta h, rho = rho0 (T/T0)^N in the troposphere, so
+# p = rho R T is proportional to T^(N+1); rho and p decay with scale height HS above.
+_N_OPENAP = 4.256848030018761
+_HS_OPENAP = 6341.552161
+
+
+def _dlnp_dh(h_m):
+    from openap import aero
+
+    T = aero.temperature(h_m)
+    return np.where(h_m < H_TROP_M, (_N_OPENAP + 1.0) * aero.beta / T, -1.0 / _HS_OPENAP)
+
+
+def schedule_tas(branch, h_m):
+    """TAS [m/s] and dV/dh [1/s] along a constant-CAS or constant-Mach branch."""
+    from openap import aero
+
+    kind, value = branch
+    h_m = np.asarray(h_m, dtype=float)
+    if kind == "mach":
+        a = aero.vsound(h_m)
+        dT = np.where(h_m < H_TROP_M, aero.beta, 0.0)
+        return value * a, value * aero.gamma * aero.R * dT / (2.0 * a)
+    cas = value
+    v = aero.cas2tas(cas, h_m)
+    p, _, T = aero.atmos(h_m)
+    qc = aero.p0 * ((1.0 + aero.rho0 * cas * cas / (7.0 * aero.p0)) ** 3.5 - 1.0)
+    r = qc / p
+    u = (1.0 + r) ** (2.0 / 7.0)
+    dT = np.where(h_m < H_TROP_M, aero.beta, 0.0)
+    # V^2 = 7 R T (u - 1) with qc fixed: differentiate T and u = (1 + qc/p)^(2/7).
+    du_dh = -(2.0 / 7.0) * (1.0 + r) ** (-5.0 / 7.0) * r * _dlnp_dh(h_m)
+    dv2 = 7.0 * aero.R * (dT * (u - 1.0) + T * du_dh)
+    return v, dv2 / (2.0 * v)
+
+
+def check_schedule_derivative() -> float:
+    """Largest relative difference of the analytic dV/dh and a central difference."""
+    worst = 0.0
+    for branch in (("cas", 250 * KT_M_S), ("cas", 280 * KT_M_S), ("mach", 0.74)):
+        h = np.linspace(500.0, 10900.0, 40)
+        _, d = schedule_tas(branch, h)
+        num = (schedule_tas(branch, h + 0.5)[0] - schedule_tas(branch, h - 0.5)[0]) / 1.0
+        worst = max(worst, float(np.max(np.abs(num / d - 1.0))))
+    if worst > 1e-6:
+        raise RuntimeError(f"dV/dh check failed: {worst:.2e}")
+    return worst
+
+
+# --------------------------------------------------------------------- point model
+def point(oa: OpenAP, h_m, branch, mass, mode, roc0=None):
+    """Steady-schedule state at altitude ``h_m`` for masses ``mass`` [kg].
+
+    Solves roc = (T(roc) - D(gamma)) V / (m g X) by fixed-point iteration: openap's
+    climb thrust depends on the rate of climb and its drag on the path angle,
+    sin(gamma) = roc / V. ``mode`` is "climb" (max climb thrust) or "idle".
+    """
+    mass = np.asarray(mass, dtype=float)
+    h = np.full_like(mass, float(h_m))
+    ha = h
+    v, dvdh = schedule_tas(branch, ha)
+    x = 1.0 + v / G0 * dvdh
+    tas_kt = _kt(v)
+    alt_ft = ha / FT_M
+    roc = np.full_like(mass, 10.0 if mode == "climb" else -10.0) if roc0 is None else roc0
+    if mode == "idle":
+        thrust = oa.thrust.descent_idle(tas_kt, alt_ft)
+    for _ in range(200):
+        sin_g = roc / v
+        # openap converts vs to the path angle with arctan2(vs, V): pass V tan(gamma).
+        vs_fpm = _fpm(v * sin_g / np.sqrt(1.0 - sin_g**2))
+        if mode == "climb":
+            thrust = oa.thrust.climb(tas_kt, alt_ft, _fpm(roc))
+        drag = oa.drag.clean(mass, tas_kt, alt_ft, vs=vs_fpm)
+        new = (thrust - drag) * v / (mass * G0 * x)
+        done = np.max(np.abs(new - roc)) < 1e-11
+        roc = new
+        if done:
+            break
+    else:
+        raise RuntimeError("rate-of-climb iteration did not converge")
+    sin_g = roc / v
+    cos_g = np.sqrt(1.0 - sin_g**2)
+    if mode == "climb":
+        thrust = oa.thrust.climb(tas_kt, alt_ft, _fpm(roc))
+    vs_fpm = _fpm(v * sin_g / cos_g)
+    drag = oa.drag.clean(mass, tas_kt, alt_ft, vs=vs_fpm)
+    rho = oa.aero.density(ha)
+    qs = 0.5 * rho * v**2 * oa.wing_area
+    cl = mass * G0 * cos_g / qs
+    cl_openap, _ = oa.drag._cl(mass, tas_kt, alt_ft, vs_fpm)
+    if np.max(np.abs(np.asarray(cl_openap) / cl - 1.0)) > 1e-12:
+        raise RuntimeError("lift coefficient differs from openap's")
+    return {
+        "tas": v,
+        "roc": roc,
+        "x": x,
+        "cos_g": cos_g,
+        # openap returns a scalar for one-element input: broadcast back.
+        "thrust": np.asarray(thrust, dtype=float) * np.ones_like(mass),
+        "drag": np.asarray(drag, dtype=float) * np.ones_like(mass),
+        "ff": np.asarray(oa.fuel.at_thrust(thrust), dtype=float) * np.ones_like(mass),
+        "cl": cl,
+        "cd": np.asarray(drag, dtype=float) / qs,
+        "mach": v / oa.aero.vsound(ha),
+    }
+
+
+def rk4(f, s0, s1, y, n):
+    """Classical RK4 from s0 to s1 in n equal steps; f(s, y) -> dy/ds."""
+    ds = (s1 - s0) / n
+    for i in range(n):
+        s = s0 + i * ds
+        k1 = f(s, y)
+        k2 = f(s + ds / 2, y + ds / 2 * k1)
+        k3 = f(s + ds / 2, y + ds / 2 * k2)
+        k4 = f(s + ds, y + ds * k3)
+        y = y + ds / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
+
+
+def climb_rhs(oa, branch, mode, lo_m, hi_m):
+    """d(t, m, x)/dh along a schedule branch; stages kept inside [lo, hi]."""
+
+    last = {}  # warm start of the rate-of-climb iteration (converged to 1e-11 m/s anyway)
+
+    def f(h, y):
+        hq = min(max(h, lo_m + EDGE_M), hi_m - EDGE_M)
+        s = point(oa, hq, branch, y[1], mode, last.get("roc"))
+        last["roc"] = s["roc"]
+        inv = 1.0 / s["roc"]
+        return np.stack([inv, -s["ff"] * inv, s["tas"] * s["cos_g"] * inv])
+
+    return f
+
+
+def integrate_levels(oa, y, pieces, mode, step_ft):
+    """Integrate over altitude; ``pieces`` = [(branch, [h0, h1, ...] in ft)].
+
+    Returns {altitude_ft: state} at every breakpoint (state after the piece that
+    ends there is overwritten by the next piece's start, which is the same state).
+    """
+    out = {}
+    for branch, levels in pieces:
+        out[levels[0]] = y
+        for a, b in zip(levels[:-1], levels[1:], strict=True):
+            n = max(1, math.ceil(abs(b - a) / step_ft - 1e-9))
+            lo, hi = sorted((a * FT_M, b * FT_M))
+            y = rk4(climb_rhs(oa, branch, mode, lo, hi), a * FT_M, b * FT_M, y, n)
+            out[b] = y
+    return out, y
+
+
+def level_acceleration(oa, y, alt_ft, v0, v1, step):
+    """Level acceleration at max climb thrust: dV/dt = (T - D)/m, TAS as variable."""
+    def f(v, y):
+        m = y[1]
+        tas_kt = _kt(np.full_like(m, v))
+        thrust = np.asarray(oa.thrust.climb(tas_kt, alt_ft, 0.0), dtype=float)
+        drag = np.asarray(oa.drag.clean(m, tas_kt, alt_ft, vs=0.0), dtype=float)
+        dtdv = m / (thrust - drag)
+        ff = np.asarray(oa.fuel.at_thrust(thrust), dtype=float)
+        return np.stack([dtdv, -ff * dtdv, v * dtdv])
+
+    n = max(1, math.ceil((v1 - v0) / step - 1e-9))
+    return rk4(f, v0, v1, y, n)
+
+
+# --------------------------------------------------------------------- trajectories
+def crossover_ft(oa, cas_kt, mach):
+    return float(oa.aero.crossover_alt(cas_kt * KT_M_S, mach)) / FT_M
+
+
+def _grid(a, b, extra=()):
+    """Breakpoints from a to b (ft): the 1,000 ft levels in between plus extras."""
+    lo, hi = sorted((a, b))
+    pts = {a, b, *[x for x in extra if lo < x < hi]}
+    pts |= {float(x) for x in np.arange(math.floor(lo / 1000) * 1000, hi, 1000.0) if lo < x < hi}
+    return sorted(pts, reverse=bool(a > b))
+
+
+def climb(oa, step_ft, step_accel):
+    """The climb table for all weights at once (vectorised over weights)."""
+    hx = crossover_ft(oa, CLIMB_CAS_KT, CLIMB_MACH)
+    nw = len(CLIMB_WEIGHTS_KG)
+    y = np.stack([np.zeros(nw), CLIMB_WEIGHTS_KG.copy(), np.zeros(nw)])
+    low = ("cas", CLIMB_CAS_LOW_KT * KT_M_S)
+    cas = ("cas", CLIMB_CAS_KT * KT_M_S)
+    mach = ("mach", CLIMB_MACH)
+    _, y = integrate_levels(oa, y, [(low, _grid(CLIMB_START_FT, ACCEL_ALT_FT))], "climb", step_ft)
+    v0 = float(schedule_tas(low, ACCEL_ALT_FT * FT_M)[0])
+    v1 = float(schedule_tas(cas, ACCEL_ALT_FT * FT_M)[0])
+    y_before = y
+    y = level_acceleration(oa, y, ACCEL_ALT_FT, v0, v1, step_accel)
+    accel = {"time_s": y[0] - y_before[0], "fuel_kg": y_before[1] - y[1],
+             "distance_m": y[2] - y_before[2]}
+    states, _ = integrate_levels(
+        oa, y,
+        [(cas, _grid(ACCEL_ALT_FT, hx)), (mach, _grid(hx, float(CLIMB_LEVELS_FT[-1])))],
+        "climb", step_ft,
+    )
+    rows = []
+    for h in CLIMB_LEVELS_FT:
+        branch = mach if h > hx else cas
+        s = point(oa, h * FT_M, branch, states[h][1], "climb")
+        rows.append((h, states[h], s))
+    return rows, hx, accel
+
+
+def descent(oa, step_ft):
+    """The descent table (one mass at top of descent), integrated downwards."""
+    hx = crossover_ft(oa, DESCENT_CAS_KT, DESCENT_MACH)
+    y = np.array([[0.0], [DESCENT_MASS_KG], [0.0]])
+    mach = ("mach", DESCENT_MACH)
+    cas = ("cas", DESCENT_CAS_KT * KT_M_S)
+    states, y_end = integrate_levels(
+        oa, y,
+        [(mach, _grid(DESCENT_TOP_FT, hx, extra=(H_TROP_M / FT_M,))),
+         (cas, _grid(hx, DESCENT_END_FT))],
+        "idle", step_ft,
+    )
+    rows = []
+    for h in DESCENT_LEVELS_FT:
+        branch = mach if h > hx else cas
+        s = point(oa, h * FT_M, branch, states[h][1], "idle")
+        rows.append((h, states[h], y_end, s))
+    return rows, hx
+
+
+# --------------------------------------------------------------------------- tables
+def climb_tables(rows):
+    cols = {k: [] for k in ("weight_kg", "altitude_ft", "time_min", "tas_kt", "roc_ft_min",
+                            "fuel_kg", "distance_nm")}
+    truth = {k: [] for k in ("weight_kg", "altitude_ft", "mass_kg", "cl", "cd", "thrust_n",
+                             "drag_n", "mach")}
+    for iw, w in enumerate(CLIMB_WEIGHTS_KG):
+        for h, y, s in rows:
+            cols["weight_kg"].append(w)
+            cols["altitude_ft"].append(h)
+            cols["time_min"].append(y[0][iw] / 60.0)
+            cols["tas_kt"].append(s["tas"][iw] / KT_M_S)
+            cols["roc_ft_min"].append(s["roc"][iw] / FT_M * 60.0)
+            cols["fuel_kg"].append(w - y[1][iw])
+            cols["distance_nm"].append(y[2][iw] / NM_M)
+            truth["weight_kg"].append(w)
+            truth["altitude_ft"].append(h)
+            truth["mass_kg"].append(y[1][iw])
+            for k, src in (("cl", "cl"), ("cd", "cd"), ("thrust_n", "thrust"),
+                           ("drag_n", "drag"), ("mach", "mach")):
+                truth[k].append(s[src][iw])
+    return cols, truth
+
+
+def descent_tables(rows):
+    cols = {k: [] for k in ("altitude_ft", "time_min", "weight_kg", "tas_kt", "rod_ft_min")}
+    truth = {k: [] for k in ("altitude_ft", "mass_kg", "cl", "cd", "thrust_n", "drag_n",
+                             "mach")}
+    for h, y, y_end, s in rows:
+        cols["altitude_ft"].append(h)
+        cols["time_min"].append((y_end[0][0] - y[0][0]) / 60.0)
+        cols["weight_kg"].append(y[1][0])
+        cols["tas_kt"].append(s["tas"][0] / KT_M_S)
+        cols["rod_ft_min"].append(-s["roc"][0] / FT_M * 60.0)
+        truth["altitude_ft"].append(h)
+        truth["mass_kg"].append(y[1][0])
+        for k, src in (("cl", "cl"), ("cd", "cd"), ("thrust_n", "thrust"), ("drag_n", "drag"),
+                       ("mach", "mach")):
+            truth[k].append(s[src][0])
+    return cols, truth
+
+
+def jt9d_table(oa):
+    import openap
+
+    t = openap.Thrust(ac=JT9D_HOST[0], eng=JT9D_HOST[1], force_engine=True)
+    t.eng_max_thrust = JT9D7A["max_thrust_lbf"] * LBF_N
+    t.eng_bpr = JT9D7A["bpr"]
+    t.eng_cruise_thrust = JT9D7A["cruise_thrust_lbf"] * LBF_N
+    t.cruise_mach = JT9D7A["cruise_mach"]
+    t.cruise_alt = JT9D7A["cruise_alt_ft"]
+    m, h = (a.ravel() for a in np.meshgrid(GRID_MACH, GRID_ALT_FT, indexing="ij"))
+    v = m * oa.aero.vsound(h * FT_M)
+    cas_kt = oa.aero.tas2cas(v, h * FT_M) / KT_M_S
+    keep = cas_kt <= JT9D_MAX_CAS_KT
+    m, h, v = m[keep], h[keep], v[keep]
+    f = np.asarray(t.climb(_kt(v), h, JT9D_GRID_ROC_FT_MIN), dtype=float) / t.eng_number
+    return {"mach": m, "altitude_ft": h, "thrust_lbf": f / LBF_N}, t
+
+
+def thrust_truth(oa):
+    m, h = (a.ravel() for a in np.meshgrid(GRID_MACH, GRID_ALT_FT, indexing="ij"))
+    tas_kt = _kt(m * oa.aero.vsound(h * FT_M))
+    climb_n = np.asarray(oa.thrust.climb(tas_kt, h, TRUTH_GRID_ROC_FT_MIN), dtype=float)
+    idle_n = np.asarray(oa.thrust.descent_idle(tas_kt, h), dtype=float)
+    return {"mach": m, "altitude_ft": h, "thrust_climb_n": climb_n / oa.n_eng,
+            "thrust_idle_n": idle_n / oa.n_eng}
+
+
+def polar_truth(oa):
+    """C_D(M, C_L) from openap's Drag.clean at level flight, checked against its polar."""
+    m, cl = (a.ravel() for a in np.meshgrid(POLAR_MACH, POLAR_CL, indexing="ij"))
+    res = []
+    for alt_ft in (POLAR_ALT_FT, 20000.0):
+        h = alt_ft * FT_M
+        v = m * oa.aero.vsound(h)
+        qs = 0.5 * oa.aero.density(h) * v**2 * oa.wing_area
+        mass = cl * qs / G0
+        d = np.asarray(oa.drag.clean(mass, _kt(v), alt_ft, vs=0.0), dtype=float)
+        res.append(d / qs)
+    cd = res[0]
+    # openap's clean polar written out (Drag.clean with wave_drag=True, 2.6.2).
+    pol = oa.drag.polar["clean"]
+    sweep = math.radians(oa.prop["wing"]["sweep"])
+    tc = oa.prop["wing"]["t/c"]
+    c = math.cos(sweep)
+    mcrit = 0.95 / c - tc / c**2 - 0.1 * cl / c**3 - 0.108
+    direct = pol["cd0"] + 20.0 * np.maximum(m - mcrit, 0.0) ** 4 + pol["k"] * cl**2
+    diff = max(float(np.max(np.abs(cd - direct))), float(np.max(np.abs(cd - res[1]))))
+    if diff > 1e-12:
+        raise RuntimeError(f"drag polar check failed: {diff:.2e}")
+    return {"mach": m, "cl": cl, "cd": cd}, diff
+
+
+# ---------------------------------------------------------------------------- output
+def write_parquet(path: Path, cols: dict) -> None:
+    arrays = [pa.array(np.asarray(v, dtype=np.float64)) for v in cols.values()]
+    table = pa.Table.from_arrays(arrays, names=list(cols))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="snappy")
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def write_yaml(path: Path, data: dict, header: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(header)
+        yaml.safe_dump(data, fh, sort_keys=False, default_flow_style=None)
+    os.replace(tmp, path)
+
+
+def _f(x, nd=6):
+    return float(round(float(x), nd))
+
+
+def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
+    """Write every generated file under ``out_dir`` (default: this folder)."""
+    out = Path(out_dir) if out_dir is not None else Path(__file__).resolve().parent
+    say = print if verbose else (lambda *a, **k: None)
+    oa = OpenAP()
+    dvdh_err = check_schedule_derivative()
+
+    jt9d, _ = jt9d_table(oa)
+    write_parquet(out / "jt9d-7a" / "thrust.parquet", jt9d)
+    say(f"jt9d-7a/thrust.parquet: {len(jt9d['mach'])} rows, "
+        f"{min(jt9d['thrust_lbf']):.0f}..{max(jt9d['thrust_lbf']):.0f} lbf")
+
+    rows, hx_c, accel = climb(oa, STEP_FT, STEP_ACCEL_M_S)
+    rows2, _, _ = climb(oa, STEP_FT / 2, STEP_ACCEL_M_S / 2)
+    cl_tab, cl_truth = climb_tables(rows)
+    cl_tab2, _ = climb_tables(rows2)
+    d_climb = {k: float(np.max(np.abs(np.subtract(cl_tab[k], cl_tab2[k]))))
+               for k in ("time_min", "roc_ft_min", "fuel_kg", "distance_nm")}
+    if d_climb["time_min"] > 0.01:
+        raise RuntimeError(f"climb not converged: {d_climb}")
+    write_parquet(out / "b737-400" / "climb.parquet", cl_tab)
+    write_parquet(out / "b737-400" / "truth" / "climb_weight.parquet", cl_truth)
+
+    drows, hx_d = descent(oa, STEP_FT)
+    drows2, _ = descent(oa, STEP_FT / 2)
+    de_tab, de_truth = descent_tables(drows)
+    de_tab2, _ = descent_tables(drows2)
+    d_desc = {k: float(np.max(np.abs(np.subtract(de_tab[k], de_tab2[k]))))
+              for k in ("time_min", "rod_ft_min", "weight_kg")}
+    if d_desc["time_min"] > 0.01:
+        raise RuntimeError(f"descent not converged: {d_desc}")
+    write_parquet(out / "b737-400" / "descent.parquet", de_tab)
+    write_parquet(out / "b737-400" / "truth" / "descent_truth.parquet", de_truth)
+
+    write_parquet(out / "b737-400" / "truth" / "thrust.parquet", thrust_truth(oa))
+    polar, polar_diff = polar_truth(oa)
+    write_parquet(out / "b737-400" / "truth" / "drag_polar.parquet", polar)
+
+    # Steps of the rate of climb: at the crossover (CAS -> Mach branch, same
+    # thrust segment) and at 30,000 ft (openap's climb-thrust segment 2 -> 3).
+    hx_m = hx_c * FT_M
+    y30 = next(y for h, y, _ in rows if h == 30000.0)
+    m30 = y30[1]
+    s_seg2 = point(oa, 30000 * FT_M, ("mach", CLIMB_MACH), m30, "climb")
+    s_seg3 = point(oa, 30000 * FT_M + 1e-4, ("mach", CLIMB_MACH), m30, "climb")
+    # mass at the crossover: re-integrate 29,000 ft -> crossover
+    y29 = next(y for h, y, _ in rows if h == 29000.0)
+    cas = ("cas", CLIMB_CAS_KT * KT_M_S)
+    yx = rk4(climb_rhs(oa, cas, "climb", 29000 * FT_M, hx_m), 29000 * FT_M, hx_m, y29,
+             math.ceil((hx_c - 29000) / STEP_FT))
+    s_cas = point(oa, hx_m, cas, yx[1], "climb")
+    s_mach = point(oa, hx_m, ("mach", CLIMB_MACH), yx[1], "climb")
+
+    def pct(a, b):
+        r = 100.0 * (np.asarray(a) / np.asarray(b) - 1.0)
+        return [_f(r.min(), 3), _f(r.max(), 3)]
+
+    def dfpm(a, b):
+        r = (np.asarray(a) - np.asarray(b)) / FT_M * 60.0
+        return [_f(r.min(), 1), _f(r.max(), 1)]
+
+    checks = {
+        "convergence": {
+            "climb_step_ft": [STEP_FT, STEP_FT / 2],
+            "accel_step_tas_m_s": [STEP_ACCEL_M_S, STEP_ACCEL_M_S / 2],
+            "climb_max_abs_diff": {k: float(f"{v:.3g}") for k, v in d_climb.items()},
+            "descent_max_abs_diff": {k: float(f"{v:.3g}") for k, v in d_desc.items()},
+            "dvdh_analytic_vs_central_difference_max_rel": float(f"{dvdh_err:.3g}"),
+            "drag_polar_direct_vs_openap_max_abs": float(f"{polar_diff:.3g}"),
+        },
+        "crossover_ft": {"climb_280kcas_m074": _f(hx_c, 2), "descent_m074_250kcas": _f(hx_d, 2)},
+        "roc_step_at_crossover": {
+            "roc_cas_branch_ft_min": [_f(s_cas["roc"].min() / FT_M * 60, 1),
+                                      _f(s_cas["roc"].max() / FT_M * 60, 1)],
+            "roc_mach_minus_cas_ft_min": dfpm(s_mach["roc"], s_cas["roc"]),
+            "roc_mach_over_cas_percent": pct(s_mach["roc"], s_cas["roc"]),
+            "climb_factor_cas": _f(s_cas["x"][0], 5),
+            "climb_factor_mach": _f(s_mach["x"][0], 5),
+        },
+        "thrust_step_at_30000ft": {
+            "thrust_seg3_over_seg2_percent": pct(s_seg3["thrust"], s_seg2["thrust"]),
+            "roc_seg3_minus_seg2_ft_min": dfpm(s_seg3["roc"], s_seg2["roc"]),
+            "roc_seg3_over_seg2_percent": pct(s_seg3["roc"], s_seg2["roc"]),
+        },
+        "level_acceleration_10000ft": {
+            "time_min": [_f(accel["time_s"].min() / 60, 4), _f(accel["time_s"].max() / 60, 4)],
+            "fuel_kg": [_f(accel["fuel_kg"].min(), 2), _f(accel["fuel_kg"].max(), 2)],
+            "distance_nm": [_f(accel["distance_m"].min() / NM_M, 3),
+                            _f(accel["distance_m"].max() / NM_M, 3)],
+        },
+    }
+    write_yaml(out / "b737-400" / "truth" / "checks.yaml", checks,
+               "# Written by datasets/generate.py: convergence and model-step measurements.\n")
+
+    eng = oa.prop["engine"]
+    aircraft = {
+        "name": "Boeing 737-400 (OpenAP B734)",
+        "openap_version": OPENAP_VERSION,
+        "openap_typecode": AC,
+        "wing_area_m2": oa.wing_area,
+        "wing_span_m": float(oa.prop["wing"]["span"]),
+        "sweep_deg": float(oa.prop["wing"]["sweep"]),
+        "thickness_to_chord": float(oa.prop["wing"]["t/c"]),
+        "engine": ENGINE,
+        "n_engines": oa.n_eng,
+        "engine_mount": eng["mount"],
+        "engine_max_thrust_n": float(oa.thrust.eng_max_thrust),
+        "engine_bpr": float(oa.thrust.eng_bpr),
+        "thrust_model_cruise": {"thrust_per_engine_n": float(oa.thrust.eng_cruise_thrust),
+                                "mach": float(oa.thrust.cruise_mach),
+                                "altitude_ft": float(oa.thrust.cruise_alt)},
+        "mass_limits_kg": {k: float(v) for k, v in oa.prop["limits"].items()
+                           if k in ("MTOW", "MLW", "OEW", "MFC") and v is not None},
+        "drag_polar_clean": {"cd0": float(oa.drag.polar["clean"]["cd0"]),
+                             "k": float(oa.drag.polar["clean"]["k"]),
+                             "wave_drag": True, "kappa": 0.95},
+        "thrust_grid_roc_ft_min": TRUTH_GRID_ROC_FT_MIN,
+        "climb_schedule": {"start_ft": CLIMB_START_FT, "cas_low_kt": CLIMB_CAS_LOW_KT,
+                           "level_acceleration_ft": ACCEL_ALT_FT, "cas_kt": CLIMB_CAS_KT,
+                           "mach": CLIMB_MACH, "crossover_ft": _f(hx_c, 2)},
+        "descent_schedule": {"top_ft": DESCENT_TOP_FT, "end_ft": DESCENT_END_FT,
+                             "mach": DESCENT_MACH, "cas_kt": DESCENT_CAS_KT,
+                             "crossover_ft": _f(hx_d, 2), "mass_at_top_kg": DESCENT_MASS_KG,
+                             "thrust": "openap Thrust.descent_idle", "fuel_burn": True},
+        "atmosphere": "ISA (openap.aero), no wind",
+    }
+    write_yaml(out / "b737-400" / "truth" / "aircraft.yaml", aircraft,
+               "# Written by datasets/generate.py from openap's B734 data (see README.md).\n")
+
+    t36 = {w: cl_tab["time_min"][i] for i, w in enumerate(cl_tab["weight_kg"])
+           if cl_tab["altitude_ft"][i] == 36000.0}
+    say(f"climb: {len(cl_tab['time_min'])} rows; t(36,000 ft) = {t36[37500.0]:.3f} min at "
+        f"37,500 kg, {t36[62500.0]:.3f} min at 62,500 kg; roc "
+        f"{min(cl_tab['roc_ft_min']):.1f}..{max(cl_tab['roc_ft_min']):.1f} ft/min")
+    say(f"descent: {len(de_tab['time_min'])} rows; t(37,000 ft) = {max(de_tab['time_min']):.3f} "
+        f"min, t(10,000 ft) = {min(de_tab['time_min']):.3f} min; rod "
+        f"{min(de_tab['rod_ft_min']):.1f}..{max(de_tab['rod_ft_min']):.1f} ft/min")
+    say("convergence (step vs step/2): climb", d_climb, "descent", d_desc)
+    say(yaml.safe_dump(checks, sort_keys=False))
+    if not 25.0 <= t36[62500.0] <= 45.0:
+        raise RuntimeError(f"time to 36,000 ft at 62,500 kg is {t36[62500.0]:.2f} min")
+    return checks
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=None, help="output folder (default: datasets/)")
+    main(ap.parse_args().out)

@@ -1,0 +1,343 @@
+"""The committed reference datasets: regeneration, shapes, physics and the paper YAMLs."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from apm_cli import atmosphere as isa
+
+DATASETS = Path(__file__).resolve().parents[1] / "datasets"
+B734 = DATASETS / "b737-400"
+PARQUETS = [
+    "jt9d-7a/thrust.parquet",
+    "b737-400/climb.parquet",
+    "b737-400/descent.parquet",
+    "b737-400/truth/drag_polar.parquet",
+    "b737-400/truth/thrust.parquet",
+    "b737-400/truth/climb_weight.parquet",
+    "b737-400/truth/descent_truth.parquet",
+]
+GENERATED_YAML = ["b737-400/truth/aircraft.yaml", "b737-400/truth/checks.yaml"]
+WEIGHTS_KG = np.arange(37500.0, 62500.0 + 1.0, 2500.0)
+CLIMB_LEVELS_FT = np.arange(10000.0, 36000.0 + 1.0, 1000.0)
+DESCENT_LEVELS_FT = np.arange(10000.0, 37000.0 + 1.0, 1000.0)
+G0 = 9.80665
+
+
+def read(rel: str) -> dict[str, np.ndarray]:
+    table = pq.read_table(DATASETS / rel)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def columns(rel: str) -> list[str]:
+    return pq.read_schema(DATASETS / rel).names
+
+
+def load_yaml(rel: str):
+    with open(DATASETS / rel) as fh:
+        return yaml.safe_load(fh)
+
+
+# ------------------------------------------------------------------ regeneration
+@pytest.mark.datasets
+def test_generator_reproduces_committed_files(tmp_path):
+    pytest.importorskip("openap")
+    spec = importlib.util.spec_from_file_location("datasets_generate", DATASETS / "generate.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    gen.main(tmp_path, verbose=False)
+    for rel in PARQUETS:
+        new = pq.read_table(tmp_path / rel)
+        old = pq.read_table(DATASETS / rel)
+        assert new.column_names == old.column_names, rel
+        assert new.schema.equals(old.schema), rel
+        for name in old.column_names:
+            np.testing.assert_array_equal(
+                new.column(name).to_numpy(), old.column(name).to_numpy(), err_msg=f"{rel}:{name}"
+            )
+    for rel in GENERATED_YAML:
+        assert (tmp_path / rel).read_text() == (DATASETS / rel).read_text(), rel
+
+
+# ------------------------------------------------------------------- all parquet
+@pytest.mark.parametrize("rel", PARQUETS)
+def test_parquet_float64_and_finite(rel):
+    schema = pq.read_schema(DATASETS / rel)
+    assert all(str(f.type) == "double" for f in schema), rel
+    assert schema.metadata is None or b"pandas" not in schema.metadata
+    for name, values in read(rel).items():
+        assert np.all(np.isfinite(values)), f"{rel}:{name}"
+
+
+# ------------------------------------------------------------------------- climb
+def climb_grid():
+    c = read("b737-400/climb.parquet")
+    shape = (len(WEIGHTS_KG), len(CLIMB_LEVELS_FT))
+    return {k: v.reshape(shape) for k, v in c.items()}
+
+
+def test_climb_shape_and_order():
+    assert columns("b737-400/climb.parquet") == [
+        "weight_kg", "altitude_ft", "time_min", "tas_kt", "roc_ft_min", "fuel_kg", "distance_nm",
+    ]
+    c = climb_grid()
+    assert c["time_min"].size == 297
+    np.testing.assert_array_equal(c["weight_kg"], np.repeat(WEIGHTS_KG[:, None], 27, axis=1))
+    np.testing.assert_array_equal(c["altitude_ft"], np.tile(CLIMB_LEVELS_FT, (11, 1)))
+
+
+def test_climb_monotone_in_altitude_and_weight():
+    c = climb_grid()
+    for key in ("time_min", "fuel_kg", "distance_nm"):
+        assert np.all(c[key] > 0), key
+        assert np.all(np.diff(c[key], axis=1) > 0), f"{key} vs altitude"
+        assert np.all(np.diff(c[key], axis=0) > 0), f"{key} vs weight"
+    assert np.all(np.diff(c["roc_ft_min"], axis=0) < 0), "rate of climb vs weight"
+    assert np.all((c["roc_ft_min"] > 100) & (c["roc_ft_min"] < 6000))
+
+
+def test_climb_time_to_36000ft():
+    c = climb_grid()
+    t36 = c["time_min"][:, -1]
+    assert 25.0 <= t36[-1] <= 45.0  # 62,500 kg
+    assert 5.0 <= t36[0] < t36[-1]  # 37,500 kg
+    assert 1.0 < c["time_min"][0, 0] < 6.0  # 10,000 ft reached after the level acceleration
+
+
+def test_climb_tas_follows_schedule():
+    c = climb_grid()
+    hx_ft = isa.m_to_ft(isa.crossover_altitude_m(isa.kt_to_m_s(280.0), 0.74))
+    assert abs(hx_ft - 29855.0) < 1.0
+    h_m = isa.ft_to_m(CLIMB_LEVELS_FT)
+    expect = np.where(
+        CLIMB_LEVELS_FT < hx_ft,
+        isa.cas_to_tas(isa.kt_to_m_s(280.0), h_m),
+        isa.mach_to_tas(0.74, h_m),
+    )
+    for row in c["tas_kt"]:
+        np.testing.assert_allclose(row, isa.m_s_to_kt(expect), atol=0.5)
+
+
+def test_climb_roc_jumps_at_crossover_and_30000ft():
+    """The rate of climb is smooth except between 29,000 and 31,000 ft."""
+    c = climb_grid()
+    roc = c["roc_ft_min"]
+    i29, i30, i31 = (list(CLIMB_LEVELS_FT).index(h) for h in (29000.0, 30000.0, 31000.0))
+    assert np.all(roc[:, i30] > roc[:, i29])  # CAS -> Mach branch at 29,855 ft
+    assert np.all(roc[:, i31] > roc[:, i30])  # openap thrust segment 2 -> 3 above 30,000 ft
+    assert np.all(np.diff(roc[:, :i29 + 1], axis=1) < 0)
+    assert np.all(np.diff(roc[:, i31:], axis=1) < 0)
+
+
+# ----------------------------------------------------------------------- descent
+def test_descent_table():
+    assert columns("b737-400/descent.parquet") == [
+        "altitude_ft", "time_min", "weight_kg", "tas_kt", "rod_ft_min",
+    ]
+    d = read("b737-400/descent.parquet")
+    np.testing.assert_array_equal(d["altitude_ft"], DESCENT_LEVELS_FT)
+    assert np.all(np.diff(d["time_min"]) > 0)
+    assert 3.0 < d["time_min"][0] < d["time_min"][-1] < 40.0
+    assert np.all((d["rod_ft_min"] > 500) & (d["rod_ft_min"] < 4000))
+    assert d["weight_kg"][-1] == 50000.0
+    assert np.all(np.diff(d["weight_kg"]) > 0)  # idle fuel burn on the way down
+    assert d["weight_kg"][0] > 49000.0
+
+
+def test_descent_tas_follows_schedule():
+    d = read("b737-400/descent.parquet")
+    hx_ft = isa.m_to_ft(isa.crossover_altitude_m(isa.kt_to_m_s(250.0), 0.74))
+    assert abs(hx_ft - 34923.0) < 1.0
+    h_m = isa.ft_to_m(d["altitude_ft"])
+    expect = np.where(
+        d["altitude_ft"] < hx_ft,
+        isa.cas_to_tas(isa.kt_to_m_s(250.0), h_m),
+        isa.mach_to_tas(0.74, h_m),
+    )
+    np.testing.assert_allclose(d["tas_kt"], isa.m_s_to_kt(expect), atol=0.5)
+
+
+# ------------------------------------------------------------------------ thrust
+def test_jt9d_thrust_table():
+    assert columns("jt9d-7a/thrust.parquet") == ["mach", "altitude_ft", "thrust_lbf"]
+    t = read("jt9d-7a/thrust.parquet")
+    assert 800 <= t["mach"].size <= 874
+    assert t["mach"].min() == 0.0 and t["mach"].max() == pytest.approx(0.9)
+    assert t["altitude_ft"].min() == 0.0 and t["altitude_ft"].max() == 45000.0
+    assert 5000.0 < t["thrust_lbf"].min() < t["thrust_lbf"].max() < 46150.0
+    for m in np.unique(t["mach"][t["mach"] <= 0.45]):
+        sel = t["mach"] == m
+        assert np.all(np.diff(t["thrust_lbf"][sel]) < 0), m
+
+
+def test_truth_thrust_table():
+    assert columns("b737-400/truth/thrust.parquet") == [
+        "mach", "altitude_ft", "thrust_climb_n", "thrust_idle_n",
+    ]
+    t = read("b737-400/truth/thrust.parquet")
+    assert t["mach"].size == 19 * 46
+    assert np.all(t["thrust_climb_n"] > t["thrust_idle_n"])
+    assert np.all(t["thrust_idle_n"] > 0)
+    # per engine: below the CFM56-3B-2's 98.3 kN take-off thrust
+    assert t["thrust_climb_n"].max() < 98300.0
+
+
+# ------------------------------------------------------------------------- truth
+def test_drag_polar_truth():
+    p = read("b737-400/truth/drag_polar.parquet")
+    assert columns("b737-400/truth/drag_polar.parquet") == ["mach", "cl", "cd"]
+    n_mach, n_cl = 56, 96
+    assert p["cd"].size == n_mach * n_cl
+    cd = p["cd"].reshape(n_mach, n_cl)
+    mach = p["mach"].reshape(n_mach, n_cl)[:, 0]
+    np.testing.assert_allclose(mach, np.arange(n_mach) * 0.01 + 0.3)
+    np.testing.assert_allclose(p["cl"][:n_cl], np.arange(n_cl) * 0.01 + 0.05)
+    assert np.all(np.diff(cd, axis=1) > 0)  # with C_L
+    assert np.all(np.diff(cd, axis=0) >= -1e-15)  # wave drag grows with Mach
+    # low Mach: the plain parabolic polar of openap's B734
+    np.testing.assert_allclose(cd[0], 0.020 + 0.044 * p["cl"][:n_cl] ** 2, rtol=1e-12)
+
+
+def test_aircraft_yaml():
+    a = load_yaml("b737-400/truth/aircraft.yaml")
+    assert a["wing_area_m2"] == 91.04
+    assert a["engine"] == "CFM56-3B-2"
+    assert a["n_engines"] == 2
+    assert a["openap_version"] == "2.6.2"
+    assert a["mass_limits_kg"]["MTOW"] > 62500.0
+
+
+def _path_quantities(truth, alt_ft, tas_kt, roc_ft_min):
+    h_m = isa.ft_to_m(alt_ft)
+    v = isa.kt_to_m_s(tas_kt)
+    q_s = 0.5 * isa.density_kg_m3(h_m) * v**2 * 91.04
+    sin_g = isa.ft_to_m(roc_ft_min) / 60.0 / v
+    cl = truth["mass_kg"] * G0 * np.sqrt(1.0 - sin_g**2) / q_s
+    return h_m, v, q_s, cl
+
+
+def test_climb_truth_consistent_with_table():
+    c = read("b737-400/climb.parquet")
+    t = read("b737-400/truth/climb_weight.parquet")
+    assert columns("b737-400/truth/climb_weight.parquet") == [
+        "weight_kg", "altitude_ft", "mass_kg", "cl", "cd", "thrust_n", "drag_n", "mach",
+    ]
+    np.testing.assert_array_equal(t["weight_kg"], c["weight_kg"])
+    np.testing.assert_array_equal(t["altitude_ft"], c["altitude_ft"])
+    np.testing.assert_allclose(t["mass_kg"], c["weight_kg"] - c["fuel_kg"], rtol=1e-12)
+    h_m, v, q_s, cl = _path_quantities(t, c["altitude_ft"], c["tas_kt"], c["roc_ft_min"])
+    np.testing.assert_allclose(t["cl"], cl, rtol=2e-3)
+    np.testing.assert_allclose(t["cd"], t["drag_n"] / q_s, rtol=2e-3)
+    # energy equation with the schedule's exact dV/dh
+    hx_m = isa.crossover_altitude_m(isa.kt_to_m_s(280.0), 0.74)
+    dvdh = np.where(
+        h_m < hx_m,
+        isa.dtas_dh_constant_cas(isa.kt_to_m_s(280.0), h_m),
+        isa.dtas_dh_constant_mach(0.74, h_m),
+    )
+    x = isa.energy_share_factor(v, dvdh)
+    roc = (t["thrust_n"] - t["drag_n"]) * v / (t["mass_kg"] * G0 * x)
+    np.testing.assert_allclose(isa.m_to_ft(roc) * 60.0, c["roc_ft_min"], rtol=3e-3)
+    np.testing.assert_allclose(t["mach"], isa.tas_to_mach(v, h_m), rtol=1e-3)
+
+
+def test_descent_truth_consistent_with_table():
+    d = read("b737-400/descent.parquet")
+    t = read("b737-400/truth/descent_truth.parquet")
+    assert columns("b737-400/truth/descent_truth.parquet") == [
+        "altitude_ft", "mass_kg", "cl", "cd", "thrust_n", "drag_n", "mach",
+    ]
+    np.testing.assert_array_equal(t["mass_kg"], d["weight_kg"])
+    h_m, v, q_s, cl = _path_quantities(t, d["altitude_ft"], d["tas_kt"], -d["rod_ft_min"])
+    np.testing.assert_allclose(t["cl"], cl, rtol=2e-3)
+    hx_m = isa.crossover_altitude_m(isa.kt_to_m_s(250.0), 0.74)
+    dvdh = np.where(
+        h_m < hx_m,
+        isa.dtas_dh_constant_cas(isa.kt_to_m_s(250.0), h_m),
+        isa.dtas_dh_constant_mach(0.74, h_m),
+    )
+    x = isa.energy_share_factor(v, dvdh)
+    rod = -(t["thrust_n"] - t["drag_n"]) * v / (t["mass_kg"] * G0 * x)
+    np.testing.assert_allclose(isa.m_to_ft(rod) * 60.0, d["rod_ft_min"], rtol=3e-3)
+    assert np.all(t["thrust_n"] < t["drag_n"])
+
+
+# ------------------------------------------------------------------- paper yaml
+def test_table1():
+    t1 = load_yaml("paper/table1.yaml")
+    assert t1["aircraft"]["wing_area_m2"] == 91.04
+    assert t1["aircraft"]["sweep_quarter_chord_deg"] == 25.0
+    assert t1["aircraft"]["thickness_to_chord"] == 0.1289
+    assert t1["aircraft"]["mtow_kg"] == 68038.0
+    assert t1["aircraft"]["mzfw_kg"] == 53070.0
+    assert t1["engines"] == {"count": 2, "name": "CFM56-3-B1"}
+
+
+def test_table2():
+    t2 = load_yaml("paper/table2.yaml")
+    rows = {r["name"]: r for r in t2["rows"]}
+    assert list(rows) == [
+        "T", "C_D", "h_climb", "V_climb", "h_descent", "V_descent",
+        "time_to_climb", "time_to_descent", "dhdt_climb", "dhdt_descent",
+    ]
+    for r in t2["rows"]:
+        assert set(r) == {"name", "mse", "unit", "n", "interval", "interval_unit"}
+        assert r["interval"][0] < r["interval"][1]
+        assert isinstance(r["n"], int) and r["mse"] > 0
+    assert rows["T"]["mse"] == 122674.958 and rows["T"]["n"] == 842
+    assert rows["C_D"]["mse"] == 2.133e-8
+    assert rows["dhdt_descent"]["interval"] == [1849.912, 2183.129]
+    assert rows["V_climb"]["interval"] == [166.055, 224.343]
+    e = t2["errors"]
+    assert e["time_to_climb"]["mape_percent"] == 0.41
+    assert e["time_to_descent"]["percent_error_range_below_crossover"] == [-0.89, 0.815]
+    assert e["cavcar_time_to_climb"]["scdp_percent_range"] == [3.44, -5.51]
+
+
+def test_coefficients():
+    c = load_yaml("paper/coefficients.yaml")
+    assert list(c) == [
+        "thrust", "drag", "altitude_climb", "velocity_climb", "altitude_descent",
+        "velocity_descent",
+    ]
+    th = c["thrust"]
+    assert th["equation"] == 4 and th["coefficients"]["a1"] == 0.3931
+    assert th["normalisation"] == {"thrust_lbf": 1e-5, "altitude_ft": 1e-5}
+    dr = c["drag"]["coefficients"]
+    assert len(dr) == 15 and dr["a4"] == -0.0848 and dr["c8"] == 0.4110
+    assert c["drag"]["mach_range"] == [0.50, 0.74]
+    assert c["altitude_climb"]["coefficients"]["f9"] == -1.0
+    assert c["altitude_climb"]["valid"]["weight_kg"] == [37500.0, 62500.0]
+    for key, first, ranges in (
+        ("velocity_climb", "a10", [[0.3048, 0.8839], [0.9144, 1.0973]]),
+        ("velocity_descent", "a12", [[0.3048, 1.0058], [1.0668, 1.1278]]),
+    ):
+        v = c[key]
+        assert v["normalisation"] == {"altitude_m": 1e-4, "tas_m_s": 1e-3}
+        assert [p["h_range"] for p in v["pieces"]] == ranges
+        assert first in v["pieces"][0]["coefficients"]
+    assert c["altitude_descent"]["coefficients"] == {
+        "a11": 0.2093, "b11": 1.0, "c11": 1.0, "d11": 0.0903,
+    }
+    for model in c.values():
+        assert "valid" in model
+
+
+def test_paper_models_reproduce_errata_anchors():
+    """Eq. 4 at sea-level static and Eq. 16 at 10,000 ft, as checked in ERRATA.md."""
+    co = load_yaml("paper/coefficients.yaml")
+    k = co["thrust"]["coefficients"]
+    assert 1e5 * k["a1"] == pytest.approx(39310.0)
+    h = 0.35
+    m = 0.8
+    t = k["a1"] + k["b1"] * h + (k["a2"] + k["b2"] * h) * m + (k["a3"] + k["b3"] * h) * m**2
+    assert 1e5 * t == pytest.approx(10709.0, abs=1.0)
+    piece = co["velocity_climb"]["pieces"][0]["coefficients"]
+    v = (piece["a10"] + piece["b10"] * isa.ft_to_m(10000.0) * 1e-4) * 1e3
+    assert v == pytest.approx(isa.cas_to_tas(isa.kt_to_m_s(280.0), isa.ft_to_m(10000.0)), abs=3.0)
