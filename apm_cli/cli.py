@@ -16,6 +16,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -38,13 +39,13 @@ DEFAULT_CONFIG = Path("configs/b737-400.yaml")
 ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.", dir_okay=False)]
 OutOpt = Annotated[
     Path | None,
-    typer.Option("--out", "-o", help="Output folder [default: build/<case>/].", file_okay=False),
+    typer.Option("--out", "-o", help="Output folder \\[default: build/<case>/].", file_okay=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")]
 DebugOpt = Annotated[bool, typer.Option("--debug", help="Show tracebacks.")]
 WorkersOpt = Annotated[
-    int | None, typer.Option("--workers", min=1, help="GA worker processes [default: cores].")
+    int | None, typer.Option("--workers", min=1, help="GA worker processes \\[default: cores].")
 ]
 SeedOpt = Annotated[int | None, typer.Option("--seed", min=0, help="Override the GA seed.")]
 ProfileOpt = Annotated[
@@ -52,7 +53,7 @@ ProfileOpt = Annotated[
     typer.Option("--profile", dir_okay=False, help="GA profile YAML (overrides the case's)."),
 ]
 MethodOpt = Annotated[
-    str | None, typer.Option("--method", help="paper | improved [default: the case's method].")
+    str | None, typer.Option("--method", help="paper | improved \\[default: the case's method].")
 ]
 StrictOpt = Annotated[
     bool, typer.Option("--strict", help="Exit 1 if a trajectory cannot be completed.")
@@ -127,7 +128,7 @@ class _Run:
 
     def ga_progress(self, label: str):
         """A rich progress bar of GA runs on stderr, fed by the library's callback."""
-        if self.quiet or self.as_json and not err_console.is_terminal:
+        if self.quiet or not err_console.is_terminal:
             return None
         bar = Progress(
             TextColumn("[bold]{task.description}"),
@@ -165,7 +166,7 @@ class _Run:
         if self.debug:
             traceback.print_exception(exc)
         err_console.print(
-            f"[red]internal error: {type(exc).__name__}: {exc}[/red]",
+            f"[red]internal error: {type(exc).__name__}: {escape(str(exc))}[/red]",
             highlight=False,
             soft_wrap=True,
         )
@@ -175,7 +176,7 @@ class _Run:
         if self.debug:
             traceback.print_exception(exc)
         for line in str(exc).splitlines() or [type(exc).__name__]:
-            err_console.print(f"[red]{line}[/red]", highlight=False, soft_wrap=True)
+            err_console.print(f"[red]{escape(line)}[/red]", highlight=False, soft_wrap=True)
         raise typer.Exit(exc.exit_code)
 
     def show(self, summary: dict):
@@ -337,6 +338,7 @@ def derive_drag_cmd(
     out: OutOpt = None,
     method: MethodOpt = None,
     json_: JsonOpt = False,
+    quiet: QuietOpt = False,
     debug: DebugOpt = False,
 ):
     """Derive C_L and C_D at every climb point from the energy and lift equations."""
@@ -378,7 +380,7 @@ def fit_drag_cmd(
 
 PolarOpt = Annotated[
     str | None,
-    typer.Option("--polar", help="ccdrdp | scdp | ccdp [default: the case's drag.model]."),
+    typer.Option("--polar", help="ccdrdp | scdp | ccdp \\[default: the case's drag.model]."),
 ]
 
 
@@ -388,6 +390,7 @@ def predict_climb_cmd(
     out: OutOpt = None,
     method: MethodOpt = None,
     json_: JsonOpt = False,
+    quiet: QuietOpt = False,
     debug: DebugOpt = False,
     strict: StrictOpt = False,
     polar: PolarOpt = None,
@@ -435,6 +438,7 @@ def report_cmd(
     out: OutOpt = None,
     method: MethodOpt = None,
     json_: JsonOpt = False,
+    quiet: QuietOpt = False,
     debug: DebugOpt = False,
     check_table2: Annotated[
         bool,
@@ -449,7 +453,7 @@ def report_cmd(
         typer.Option(
             "--table2",
             dir_okay=False,
-            help="Paper Table 2 YAML [default: datasets/paper/table2.yaml].",
+            help="Paper Table 2 YAML \\[default: datasets/paper/table2.yaml].",
         ),
     ] = None,
     factor: Annotated[
@@ -467,18 +471,24 @@ def report_cmd(
             report.print_table2(out_console, result["table2"])
             out_console.print(f"report: {result['html']}")
         if check_table2:
-            failing = report.check_table2(result["table2"]["rows"], factor)
+            per_row = r.case.table2_factors
+            failing = report.check_table2(result["table2"]["rows"], factor, per_row)
             for row in failing:
+                allowed = per_row.get(row["name"], factor)
                 err_console.print(
                     f"[red]{row['name']}: MSE {row['mse']:.4g} {row['unit']} is "
                     f"{row['ratio']:.3g} x the paper's {row['paper_mse']:.4g} "
-                    f"(allowed {factor:g} x)[/red]",
+                    f"(allowed {allowed:g} x)[/red]",
                     highlight=False,
                 )
             if failing:
                 raise typer.Exit(1)
+            extra = "".join(f", {k} within {v:g} x (see {r.case.path})"
+                            for k, v in sorted(per_row.items()))
             err_console.print(
-                f"[green]Table 2 check: every row within {factor:g} x the paper's MSE[/green]"
+                f"[green]Table 2 check: every row within {factor:g} x the paper's MSE"
+                f"{extra}[/green]",
+                highlight=False,
             )
 
 

@@ -6,6 +6,7 @@ path (``configs/x.yaml: aircraft.wing_area_m2: must be > 0, got -3``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,8 @@ THROTTLES = ("fitted", "fixed")
 # paper), the table's roc_ft_min column, or auto (the table's for `improved` when it
 # has one, the model's otherwise).
 RATE_SOURCES = ("auto", "model", "table")
+TABLE2_ROWS = ("T", "C_D", "h_climb", "V_climb", "h_descent", "V_descent", "time_to_climb",
+               "time_to_descent", "dhdt_climb", "dhdt_descent")
 MODEL_NAMES = (
     "thrust",
     "altitude_climb",
@@ -118,6 +121,7 @@ class Case:
     descent_weight_kg: float | None
     step_ft: float
     models: dict[str, ModelSpec]
+    table2_factors: dict[str, float]
     sha256: str
 
     def uses_table_rates(self, table) -> bool:
@@ -142,6 +146,9 @@ class Case:
         return settings.replace(**changes) if changes else settings
 
 
+_ABSENT = object()
+
+
 class _Reader:
     """Collects every problem of one file instead of stopping at the first."""
 
@@ -153,6 +160,8 @@ class _Reader:
         self.problems.append(f"{self.source}: {key}: {text}")
 
     def section(self, data: Any, key: str, allowed: set[str], required: set[str]) -> dict:
+        if data is _ABSENT:  # a missing required section is reported once, by its parent
+            return {}
         if data is None:
             data = {}
         if not isinstance(data, dict):
@@ -179,7 +188,7 @@ class _Reader:
     ) -> Any:
         if key not in data:
             return default
-        v = data[key]
+        v = raw = data[key]
         kinds = kind if isinstance(kind, tuple) else (kind,)
         if float in kinds and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
@@ -190,12 +199,14 @@ class _Reader:
         if check is not None:
             msg = check(v)
             if msg:
-                self.problem(path, f"{msg}, got {v!r}")
+                self.problem(path, f"{msg}, got {raw!r}")
                 return default
         return v
 
 
 def _positive(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return "must be a finite number"
     return None if v > 0 else "must be > 0"
 
 
@@ -270,7 +281,7 @@ def load_case(path: str | Path) -> Case:
         raw,
         "",
         {"case", "method", "aircraft", "engines", "data", "schedules", "ga", "drag",
-         "descent", "predict", "models"},
+         "descent", "predict", "models", "report"},
         {"case", "aircraft", "engines", "data", "schedules"},
     )
 
@@ -278,7 +289,7 @@ def load_case(path: str | Path) -> Case:
                         lambda v: None if v and "/" not in v else "must be a non-empty name")
     method = r.value(top, "method", "method", str, "improved", _one_of(METHODS))
 
-    a = r.section(top.get("aircraft"), "aircraft",
+    a = r.section(top.get("aircraft", _ABSENT), "aircraft",
                   {"name", "wing_area_m2", "sweep_deg", "thickness_to_chord", "mtow_kg",
                    "mzfw_kg"},
                   {"name", "wing_area_m2", "sweep_deg", "thickness_to_chord", "mtow_kg",
@@ -293,13 +304,13 @@ def load_case(path: str | Path) -> Case:
         mzfw_kg=r.value(a, "mzfw_kg", "aircraft.mzfw_kg", float, None, _positive),
     )
 
-    e = r.section(top.get("engines"), "engines",
+    e = r.section(top.get("engines", _ABSENT), "engines",
                   {"name", "count", "takeoff_thrust_lbf", "reference_point_thrust_lbf",
                    "reference_point", "scaling", "reference_engine"},
                   {"name", "count", "takeoff_thrust_lbf", "reference_engine"})
     rp = r.section(e.get("reference_point"), "engines.reference_point",
                    {"mach", "altitude_ft"}, set())
-    re_ = r.section(e.get("reference_engine"), "engines.reference_engine",
+    re_ = r.section(e.get("reference_engine", _ABSENT), "engines.reference_engine",
                     {"name", "takeoff_thrust_lbf"}, {"name", "takeoff_thrust_lbf"})
     scaling = r.value(e, "scaling", "engines.scaling", str, "takeoff", _one_of(SCALINGS))
     ref_thrust = r.value(e, "reference_point_thrust_lbf", "engines.reference_point_thrust_lbf",
@@ -324,7 +335,7 @@ def load_case(path: str | Path) -> Case:
             None, _positive),
     )
 
-    d = r.section(top.get("data"), "data", {"thrust", "climb", "descent", "truth"},
+    d = r.section(top.get("data", _ABSENT), "data", {"thrust", "climb", "descent", "truth"},
                   {"thrust", "climb", "descent"})
     data = dict(
         thrust=_path(r, d, "thrust", "data.thrust", base, True),
@@ -333,7 +344,7 @@ def load_case(path: str | Path) -> Case:
         truth=_path(r, d, "truth", "data.truth", base, True),
     )
 
-    s = r.section(top.get("schedules"), "schedules", {"climb", "descent"}, {"climb", "descent"})
+    s = r.section(top.get("schedules", _ABSENT), "schedules", {"climb", "descent"}, {"climb", "descent"})
     climb_schedule = _schedule(r, s.get("climb"), "schedules.climb") if "climb" in s else None
     descent_schedule = (
         _schedule(r, s.get("descent"), "schedules.descent") if "descent" in s else None
@@ -362,6 +373,16 @@ def load_case(path: str | Path) -> Case:
     pr = r.section(top.get("predict"), "predict", {"step_ft"}, set())
     step_ft = r.value(pr, "step_ft", "predict.step_ft", float, 50.0, _between(1.0, 1000.0))
 
+    rp_ = r.section(top.get("report"), "report", {"table2_factors"}, set())
+    table2_factors = {}
+    tf = r.section(rp_.get("table2_factors"), "report.table2_factors",
+                   set(TABLE2_ROWS), set())
+    for row, v in tf.items():
+        if row in TABLE2_ROWS:
+            val = r.value(tf, row, f"report.table2_factors.{row}", float, None, _positive)
+            if val is not None:
+                table2_factors[row] = val
+
     models: dict[str, ModelSpec] = {}
     m = r.section(top.get("models"), "models", set(MODEL_NAMES), set())
     for name, spec in m.items():
@@ -387,7 +408,8 @@ def load_case(path: str | Path) -> Case:
             bounds = _bounds_pair(r, ms["bounds"], f"models.{name}.bounds") or bounds
         coef_bounds = {}
         cb = r.section(ms.get("coefficient_bounds"), f"models.{name}.coefficient_bounds",
-                       set(ms.get("coefficient_bounds") or {}), set())
+                       set(cbr) if isinstance(cbr := ms.get("coefficient_bounds"), dict)
+                       else set(), set())
         for coef, pair in cb.items():
             pb = _bounds_pair(r, pair, f"models.{name}.coefficient_bounds.{coef}")
             if pb:
@@ -420,5 +442,6 @@ def load_case(path: str | Path) -> Case:
         descent_weight_kg=descent_weight_kg,
         step_ft=step_ft,
         models=models,
+        table2_factors=table2_factors,
         sha256=sha256_file(path),
     )

@@ -2,8 +2,8 @@
 
 Along a schedule the rate of climb is a function of altitude alone (with the
 weight known at each altitude), so ``t(h) = t(h0) + int_{h0}^{h} dh / (dh/dt)``
-is a quadrature. The altitude range is cut at every output level and at the
-crossover (where dh/dt jumps), each piece into sub-intervals of at most
+is a quadrature. The altitude range is cut at every output level, at the
+crossover and at the tropopause (where dh/dt jumps), each piece into sub-intervals of at most
 ``step_ft`` with 3-point Gauss-Legendre nodes, so no node sits on a jump.
 """
 
@@ -80,17 +80,28 @@ def flight_state(velocity, thrust, altitude_ft, mass_kg) -> FlightState:
     )
 
 
-def rates(state: FlightState, throttle, polar, wing_area_m2, sign=1.0):
+def rates(state: FlightState, throttle, polar, wing_area_m2, sign=1.0, poly=None):
     """Rate of climb (sign +1) or of descent (sign -1) [m/s], C_L, C_D, thrust [N].
 
-    ``throttle`` broadcasts against the state: a scalar, (K,) or (P, K).
+    ``throttle`` broadcasts against the state: a scalar, (K,) or (P, K). ``poly``
+    is the polar as quartics in C_L at the state's points (computed if None).
     """
+    if poly is None:
+        poly = polar.cl_polynomial(state.mach, state.altitude_ft)
     thrust = np.asarray(throttle, dtype=float) * state.thrust_full_n
     roc, cl, cd = physics.steady_rate_m_s(
         thrust, state.mass_kg, state.tas_m_s, state.factor, state.q_pa, wing_area_m2,
-        lambda c: polar.cd(c, state.mach, state.altitude_ft, allow_extrapolation=True),
+        lambda c: _horner(poly, c),
     )
     return sign * roc, cl, cd, thrust
+
+
+def _horner(poly, cl):
+    """sum_i poly[..., i] cl^i, broadcasting poly (K, 5) against cl (..., K)."""
+    out = poly[..., 4]
+    for i in (3, 2, 1, 0):
+        out = out * cl + poly[..., i]
+    return out
 
 
 def integrate(rate_m_s, weights_ft, segs, n_out, t0_min):
@@ -149,6 +160,12 @@ class ClimbModel:
         )
 
 
+def breaks_ft(model) -> list[float]:
+    """Where dh/dt may jump: the crossover (the energy-share factor) and the
+    tropopause (dV/dh at constant Mach drops to zero there)."""
+    return [model.crossover_ft, float(m_to_ft(isa.H_TROP))]
+
+
 def velocity_crossover_m(velocity, schedule) -> float:
     return float(getattr(velocity, "crossover_m", schedule.crossover_altitude_m))
 
@@ -165,7 +182,7 @@ def climb_one_weight(model: ClimbModel, rows, step_ft):
     """Predicted times at the rows' altitudes, the node states, and where it stopped."""
     h_out = rows["altitude_ft"]
     mass = _mass_fn(model, rows)
-    nodes, wts, segs = quadrature_nodes(h_out, [model.crossover_ft], step_ft)
+    nodes, wts, segs = quadrature_nodes(h_out, breaks_ft(model), step_ft)
     state = flight_state(model.velocity, model.thrust, nodes, mass(nodes))
     rate, *_ = rates(state, 1.0, model.polar, model.wing_area_m2)
     t = integrate(rate, wts, segs, h_out.size, rows["time_min"][0])
@@ -229,6 +246,9 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
                                               columns["altitude_ft"], model.crossover_ft),
         "rate_reference": "table roc_ft_min" if "roc_ft_min" in table else "altitude model",
     }
+    # Table 2's dh/dt row: the APM's rates against the rates it was derived from.
+    errors["rate_vs_derivation"] = errors[
+        "rate_vs_reference" if case.uses_table_rates(table) else "rate_vs_altitude_model"]
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv}}
 
@@ -278,18 +298,21 @@ class DescentPath:
     weights: np.ndarray
     segs: np.ndarray
     state: FlightState
+    poly: np.ndarray  # the polar as quartics in C_L at the nodes
 
 
 def descent_path(model: DescentModel, table, step_ft) -> DescentPath:
     h_out = table["altitude_ft"]
-    nodes, wts, segs = quadrature_nodes(h_out, [model.crossover_ft], step_ft)
+    nodes, wts, segs = quadrature_nodes(h_out, breaks_ft(model), step_ft)
     state = flight_state(model.velocity, model.thrust, nodes, model.weight_kg)
-    return DescentPath(h_out, float(table["time_min"][0]), nodes, wts, segs, state)
+    poly = model.polar.cl_polynomial(state.mach, state.altitude_ft)
+    return DescentPath(h_out, float(table["time_min"][0]), nodes, wts, segs, state, poly)
 
 
 def descent_times(model: DescentModel, path: DescentPath, throttle_nodes):
     """Times to descend at the output levels for throttle settings at the nodes."""
-    rate, *_ = rates(path.state, throttle_nodes, model.polar, model.wing_area_m2, sign=-1.0)
+    rate, *_ = rates(path.state, throttle_nodes, model.polar, model.wing_area_m2, sign=-1.0,
+                     poly=path.poly)
     return integrate(rate, path.weights, path.segs, path.h_out.size, path.t0), rate
 
 
@@ -325,6 +348,9 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
                                               model.crossover_ft),
         "rate_reference": "table rod_ft_min" if "rod_ft_min" in table else "altitude model",
     }
+    uses_table = case.method == "improved" and "rod_ft_min" in table
+    errors["rate_vs_derivation"] = errors[
+        "rate_vs_reference" if uses_table else "rate_vs_altitude_model"]
     conv = float(np.nanmax(np.abs(t - t_half), initial=0.0))
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv}}

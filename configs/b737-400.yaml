@@ -64,3 +64,15 @@ models:                              # coefficient bounds in normalised units [-
     on_bound: warn                   # (C_L and M move together along each climb): the
                                      # unconstrained optimum has coefficients ~1e3 that buy
                                      # <6% of MSE; the paper's [-1, 1] acts as regularisation
+  throttle:                          # beta_t's hinge above the crossover wants > 1 here
+    coefficient_bounds:
+      p2: [-5, 5]
+
+report:
+  # Allowed ratio ours / paper per Table 2 row in `apm report --check-table2` (1.0
+  # unless set). T: Eq. (4)'s bound-constrained least-squares optimum on the bundled
+  # JT9D-like table is 668,469 lbf^2 (the GA reaches it: gap 0), 5.45 x the paper's
+  # 122,675 on its own table; OpenAP's thrust falls with Mach at low altitude in a way
+  # no quadratic in M follows. Out of reach with the paper's thrust form on these
+  # data (README, "Table 2"); the factor still catches any regression beyond it.
+  table2_factors: {T: 5.6}

@@ -137,6 +137,35 @@ class DragPolar:
             return ccdp_eq8(self.coef, cl, m)
         return scdp_eq5(self.coef, cl, m)
 
+    def cl_polynomial(self, mach, altitude_ft=None) -> np.ndarray:
+        """Coefficients (..., 5) of C_D as a quartic in C_L at each (M, h).
+
+        Every form is a polynomial in C_L with Mach-dependent coefficients, so
+        the prediction evaluates the polar by Horner's rule once the Mach
+        number along the path is known.
+        """
+        m = np.asarray(mach, dtype=float)
+        mp = _mach_powers(m)  # (..., 3)
+        c = self.coef
+        out = np.zeros(m.shape + (5,))
+        if self.form == "ccdrdp":
+            out[...] = mp @ c[:15].reshape(5, 3).T
+        elif self.form == "ccdp":
+            f = mp @ c[:9].reshape(3, 3).T
+            out[..., 0], out[..., 1], out[..., 2] = f[..., 0], -f[..., 1], f[..., 2]
+        else:
+            cdmin, k, clmin = mp @ c[0:3], mp @ c[3:6], mp @ c[6:9]
+            out[..., 0] = cdmin + k * clmin**2
+            out[..., 1] = -2.0 * k * clmin
+            out[..., 2] = k
+        if self.altitude_degree:
+            if altitude_ft is None:
+                raise ValueError("this polar has altitude terms: pass altitude_ft")
+            n = self.coef.size - self.altitude_degree
+            extra = altitude_design(altitude_ft, self.altitude_range_ft, self.altitude_degree)
+            out[..., 0] += extra @ self.coef[n:]
+        return out
+
     @property
     def names(self):
         base = {"ccdrdp": CCDRDP_NAMES, "ccdp": CCDP_NAMES, "scdp": SCDP_NAMES}[self.form]

@@ -20,6 +20,7 @@ from .. import predict as pr
 
 H_SCALE = 1e-5
 INFEASIBLE_MSE = 1e6  # min^2: an individual whose descent stalls somewhere
+GA_STEP_FT = 500.0
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,10 @@ def fit_or_fix(case, model: pr.DescentModel, table, settings, progress=None):
         sched = ThrottleSchedule((case.throttle_fixed, 0.0), model.crossover_ft)
         return sched, {"model": "fixed", "beta_t": case.throttle_fixed}, None
     names = ["p0", "p1"] + (["p2"] if case.method == "improved" else [])
-    path = pr.descent_path(model, table, model.step_ft)
+    # The GA's path is coarser than the prediction's: 3-point Gauss-Legendre over
+    # 500 ft of this smooth integrand is already far below the data's precision,
+    # and the objective is evaluated for every individual of every generation.
+    path = pr.descent_path(model, table, max(model.step_ft, GA_STEP_FT))
     objective = ThrottleObjective(model, path, table["time_min"])
     lo, hi = case.model("throttle").bounds_for(names)
     res = ga.minimize(objective, np.array(lo), np.array(hi), settings, progress)

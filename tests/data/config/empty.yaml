@@ -1,0 +1,1 @@
+# An empty case file: YAML null at the top level.

@@ -1,0 +1,4 @@
+case: broken
+aircraft:
+  name: [unclosed
+  wing_area_m2: 91.04
