@@ -77,6 +77,7 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python bench/ga_bench.py
 	$(BIN)/python bench/predict_bench.py
+	$(BIN)/python bench/ablation.py --config $(CONFIG)
 
 ## clean: remove build/ (keeps .venv)
 clean:

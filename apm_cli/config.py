@@ -21,10 +21,6 @@ METHODS = ("paper", "improved")
 SCALINGS = ("takeoff", "reference_point", "interpolated")
 DRAG_MODELS = ("ccdrdp", "scdp", "ccdp")
 THROTTLES = ("fitted", "fixed")
-# Where derive-drag takes the rate of climb: the altitude model's derivative (the
-# paper), the table's roc_ft_min column, or auto (the table's for `improved` when it
-# has one, the model's otherwise).
-RATE_SOURCES = ("auto", "model", "table")
 TABLE2_ROWS = ("T", "C_D", "h_climb", "V_climb", "h_descent", "V_descent", "time_to_climb",
                "time_to_descent", "dhdt_climb", "dhdt_descent")
 MODEL_NAMES = (
@@ -95,6 +91,33 @@ class ModelSpec:
 
 
 @dataclass(frozen=True)
+class Improvements:
+    """What ``method: improved`` changes; each can be switched off to measure it.
+
+    =========================  ==================================================
+    ``exact_schedule``         TAS and dV/dh from the speed schedule (ISA), not
+                               the linear Eq. (16)/(19)
+    ``crossover_altitude``     altitude models t(h, W) in two pieces, continuous at
+                               the crossover, instead of the smooth Eq. (14)/(17)
+    ``table_rates``            derive-drag takes the table's ``roc_ft_min`` when
+                               it has one, not the altitude model's derivative
+    ``fuel_burn``              mass = initial weight - ``fuel_kg`` (climb), or the
+                               table's weight along the descent
+    ``polar_altitude_degree``  altitude terms of the polar above the crossover
+                               (0: Eq. 13 as published)
+    ``throttle_hinge``         beta_t(h) gets a change of slope at the crossover
+    =========================  ==================================================
+    """
+
+    exact_schedule: bool = True
+    crossover_altitude: bool = True
+    table_rates: bool = True
+    fuel_burn: bool = True
+    polar_altitude_degree: int = 3
+    throttle_hinge: bool = False  # measured: no gain on the bundled data (bench/ablation.md)
+
+
+@dataclass(frozen=True)
 class GAChoice:
     profile: Path
     seed: int | None
@@ -114,8 +137,7 @@ class Case:
     descent_schedule: SpeedSchedule
     ga: GAChoice
     drag_model: str
-    rate_source: str
-    drag_altitude_degree: int
+    improvements: Improvements
     throttle: str
     throttle_fixed: float
     descent_weight_kg: float | None
@@ -124,13 +146,17 @@ class Case:
     table2_factors: dict[str, float]
     sha256: str
 
+    def uses(self, improvement: str) -> bool:
+        """Whether an improvement of the ``improved`` method is on for this case."""
+        return self.method == "improved" and bool(getattr(self.improvements, improvement))
+
     def uses_table_rates(self, table) -> bool:
-        """Whether derive-drag takes the rate of climb from the table (see RATE_SOURCES)."""
-        if self.rate_source == "model":
-            return False
-        if self.rate_source == "table":
-            return True
-        return self.method == "improved" and "roc_ft_min" in table
+        """Whether derive-drag takes the rate of climb from the table's roc_ft_min."""
+        return self.uses("table_rates") and "roc_ft_min" in table
+
+    @property
+    def polar_altitude_degree(self) -> int:
+        return self.improvements.polar_altitude_degree if self.method == "improved" else 0
 
     def model(self, name: str) -> ModelSpec:
         return self.models.get(name, ModelSpec())
@@ -281,7 +307,7 @@ def load_case(path: str | Path) -> Case:
         raw,
         "",
         {"case", "method", "aircraft", "engines", "data", "schedules", "ga", "drag",
-         "descent", "predict", "models", "report"},
+         "descent", "predict", "models", "report", "improved"},
         {"case", "aircraft", "engines", "data", "schedules"},
     )
 
@@ -344,7 +370,8 @@ def load_case(path: str | Path) -> Case:
         truth=_path(r, d, "truth", "data.truth", base, True),
     )
 
-    s = r.section(top.get("schedules", _ABSENT), "schedules", {"climb", "descent"}, {"climb", "descent"})
+    s = r.section(top.get("schedules", _ABSENT), "schedules", {"climb", "descent"},
+                  {"climb", "descent"})
     climb_schedule = _schedule(r, s.get("climb"), "schedules.climb") if "climb" in s else None
     descent_schedule = (
         _schedule(r, s.get("descent"), "schedules.descent") if "descent" in s else None
@@ -356,12 +383,17 @@ def load_case(path: str | Path) -> Case:
     )
     seed = r.value(g, "seed", "ga.seed", int, None, _non_negative)
 
-    dr = r.section(top.get("drag"), "drag", {"model", "rate_source", "altitude_degree"}, set())
-    drag_altitude_degree = r.value(dr, "altitude_degree", "drag.altitude_degree", int, 3,
-                                   _between(0, 6))
+    dr = r.section(top.get("drag"), "drag", {"model"}, set())
     drag_model = r.value(dr, "model", "drag.model", str, "ccdrdp", _one_of(DRAG_MODELS))
-    rate_source = r.value(dr, "rate_source", "drag.rate_source", str, "auto",
-                          _one_of(RATE_SOURCES))
+
+    flags = {f: getattr(Improvements, f) for f in Improvements.__dataclass_fields__}
+    im = r.section(top.get("improved"), "improved", set(flags), set())
+    improvements = {}
+    for f, default in flags.items():
+        if isinstance(default, bool):
+            improvements[f] = r.value(im, f, f"improved.{f}", bool, default)
+        else:
+            improvements[f] = r.value(im, f, f"improved.{f}", int, default, _between(0, 6))
 
     de = r.section(top.get("descent"), "descent", {"throttle", "throttle_fixed", "weight_kg"},
                    set())
@@ -377,7 +409,7 @@ def load_case(path: str | Path) -> Case:
     table2_factors = {}
     tf = r.section(rp_.get("table2_factors"), "report.table2_factors",
                    set(TABLE2_ROWS), set())
-    for row, v in tf.items():
+    for row in tf:
         if row in TABLE2_ROWS:
             val = r.value(tf, row, f"report.table2_factors.{row}", float, None, _positive)
             if val is not None:
@@ -435,8 +467,7 @@ def load_case(path: str | Path) -> Case:
         descent_schedule=descent_schedule,
         ga=GAChoice(profile=profile, seed=seed),
         drag_model=drag_model,
-        rate_source=rate_source,
-        drag_altitude_degree=drag_altitude_degree,
+        improvements=Improvements(**improvements),
         throttle=throttle,
         throttle_fixed=throttle_fixed,
         descent_weight_kg=descent_weight_kg,

@@ -155,7 +155,7 @@ class ClimbModel:
             altitude=stages.load_altitude(out, "climb"),
             crossover_ft=float(m_to_ft(velocity_crossover_m(velocity, case.climb_schedule))),
             wing_area_m2=case.aircraft.wing_area_m2,
-            fuel_burn=case.method == "improved",
+            fuel_burn=case.uses("fuel_burn"),
             step_ft=case.step_ft,
         )
 
@@ -263,13 +263,15 @@ class DescentModel:
     wing_area_m2: float
     weight_kg: float
     step_ft: float
+    mass_profile: tuple | None = None
 
     @classmethod
     def from_stage(cls, case, out, table, form=None):
         from . import stages
 
         if "weight_kg" in table:
-            weight = float(table["weight_kg"][0])
+            # Top-of-descent weight (the table is sorted by altitude).
+            weight = float(table["weight_kg"][-1])
         elif case.descent_weight_kg is not None:
             weight = case.descent_weight_kg
         else:
@@ -285,7 +287,15 @@ class DescentModel:
             wing_area_m2=case.aircraft.wing_area_m2,
             weight_kg=weight,
             step_ft=case.step_ft,
+            mass_profile=((table["altitude_ft"], table["weight_kg"])
+                          if case.uses("fuel_burn") and "weight_kg" in table else None),
         )
+
+    def mass_kg(self, altitude_ft):
+        """Mass along the descent: the table's weights (fuel burn) or the top weight."""
+        if self.mass_profile is None:
+            return np.full(np.shape(altitude_ft), self.weight_kg)
+        return np.interp(altitude_ft, *self.mass_profile)
 
 
 @dataclass
@@ -304,7 +314,7 @@ class DescentPath:
 def descent_path(model: DescentModel, table, step_ft) -> DescentPath:
     h_out = table["altitude_ft"]
     nodes, wts, segs = quadrature_nodes(h_out, breaks_ft(model), step_ft)
-    state = flight_state(model.velocity, model.thrust, nodes, model.weight_kg)
+    state = flight_state(model.velocity, model.thrust, nodes, model.mass_kg(nodes))
     poly = model.polar.cl_polynomial(state.mach, state.altitude_ft)
     return DescentPath(h_out, float(table["time_min"][0]), nodes, wts, segs, state, poly)
 
@@ -330,12 +340,12 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
         failures.append(f"weight {model.weight_kg:,.0f} kg: no descent at {path.nodes[k]:,.0f} ft "
                         "(thrust at or above drag)")
         t[path.segs[k] + 1:] = np.nan
-    state = flight_state(model.velocity, model.thrust, h, model.weight_kg)
+    state = flight_state(model.velocity, model.thrust, h, model.mass_kg(h))
     rate_out, cl, cd, thrust = rates(state, throttle(h), model.polar, model.wing_area_m2, -1.0)
     ref_model = model.altitude.roc_at(None, h, table["time_min"], allow_extrapolation=True)
     ref = table.get("rod_ft_min", ref_model)
     err = t - table["time_min"]
-    columns = {"altitude_ft": h, "weight_kg": np.full(h.shape, model.weight_kg),
+    columns = {"altitude_ft": h, "weight_kg": model.mass_kg(h),
                "time_min": table["time_min"], "time_pred_min": t, "error_min": err,
                "error_pct": 100 * err / table["time_min"], "rod_ft_min": ref,
                "rod_pred_ft_min": m_s_to_ft_min(rate_out), "rod_model_ft_min": ref_model,
@@ -348,7 +358,7 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
                                               model.crossover_ft),
         "rate_reference": "table rod_ft_min" if "rod_ft_min" in table else "altitude model",
     }
-    uses_table = case.method == "improved" and "rod_ft_min" in table
+    uses_table = case.uses("table_rates") and "rod_ft_min" in table
     errors["rate_vs_derivation"] = errors[
         "rate_vs_reference" if uses_table else "rate_vs_altitude_model"]
     conv = float(np.nanmax(np.abs(t - t_half), initial=0.0))

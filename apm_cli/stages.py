@@ -114,7 +114,7 @@ def fit_altitude(case: Case, out: Path, settings, progress=None) -> dict:
                                    ("descent", descent, case.descent_schedule)):
         name = f"altitude_{phase}"
         spec = case.model(name)
-        if case.method == "paper":
+        if not case.uses("crossover_altitude"):
             cls = alt.PaperClimbAltitude if phase == "climb" else alt.PaperDescentAltitude
             model, fit = cls.fit(table, spec, settings, progress)
         else:
@@ -185,7 +185,7 @@ def fit_velocity(case: Case, out: Path, settings, progress=None) -> dict:
         v_ref = kt_to_m_s(_table_tas_kt(table, schedule)[idx])
         record = {"stage": "fit-velocity", "model": name, "method": case.method,
                   "tas_source": "table tas_kt" if "tas_kt" in table else "schedule"}
-        if case.method == "paper":
+        if not case.uses("exact_schedule"):
             model, fits, _ = vel.LinearVelocity.fit(h_ft, m_s_to_kt(v_ref), schedule,
                                                     case.model(name), settings, progress, name,
                                                     names)
@@ -221,9 +221,9 @@ def load_velocity(out: Path, phase: str):
 
 def mass_along_climb(case: Case, table) -> np.ndarray:
     """Mass [kg] at each table point: the initial weight (``paper``), less the fuel
-    burnt so far where the table has ``fuel_kg`` (``improved``)."""
+    burnt so far where the table has ``fuel_kg`` (``improved.fuel_burn``)."""
     w = table["weight_kg"]
-    if case.method == "improved" and "fuel_kg" in table:
+    if case.uses("fuel_burn") and "fuel_kg" in table:
         return w - table["fuel_kg"]
     return w.copy()
 
@@ -282,9 +282,6 @@ def derive_points(case: Case, table, thrust, altitude, velocity) -> dict:
     tas = np.full(n, np.nan)
     dvdh = np.full(n, np.nan)
     table_rates = case.uses_table_rates(table)
-    if table_rates and "roc_ft_min" not in table:
-        raise InputError(f"{case.data.climb}: drag.rate_source is 'table' but the table has no "
-                         "roc_ft_min column; use 'model' or 'auto'")
     for i in range(n):
         try:
             roc[i] = (table["roc_ft_min"][i] if table_rates else
@@ -409,7 +406,7 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     h_x = m_to_ft(case.climb_schedule.crossover_altitude_m)
     h_range = (float(h_x), float(max(h.max(), h_x + 1.0)))
     polars, summary_fits, results = {}, {}, {}
-    degree = case.drag_altitude_degree if case.method == "improved" else 0
+    degree = case.polar_altitude_degree
     forms = [("ccdrdp", degree), ("ccdp", 0)]
     if degree:
         forms.append(("ccdrdp", 0))  # Eq. 13 alone, to measure what the altitude terms buy

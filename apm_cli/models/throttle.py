@@ -65,7 +65,7 @@ def fit_or_fix(case, model: pr.DescentModel, table, settings, progress=None):
     if case.throttle == "fixed":
         sched = ThrottleSchedule((case.throttle_fixed, 0.0), model.crossover_ft)
         return sched, {"model": "fixed", "beta_t": case.throttle_fixed}, None
-    names = ["p0", "p1"] + (["p2"] if case.method == "improved" else [])
+    names = ["p0", "p1"] + (["p2"] if case.uses("throttle_hinge") else [])
     # The GA's path is coarser than the prediction's: 3-point Gauss-Legendre over
     # 500 ft of this smooth integrand is already far below the data's precision,
     # and the objective is evaluated for every individual of every generation.

@@ -1,0 +1,109 @@
+"""Each improvement of the `improved` method measured against `paper` on the same data.
+
+Runs the whole pipeline (fast GA profile) for: the paper method, the improved
+method, and the improved method with one improvement switched off at a time
+(``improved.<flag>`` in the case). Prints a table and writes
+``bench/ablation.md`` with the machine and the date.
+
+    python bench/ablation.py [--config configs/b737-400.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from apm_cli import artefacts as art
+from apm_cli import stages
+from apm_cli.config import load_case
+
+
+def run(case, out: Path) -> dict:
+    settings = case.ga_settings()
+    stages.fit_thrust(case, out, settings)
+    stages.fit_altitude(case, out, settings)
+    stages.fit_velocity(case, out, settings)
+    drag = stages.derive_drag(case, out)
+    fits = stages.fit_drag(case, out, settings)["fits"]
+    climb = stages.predict_climb(case, out)["errors"]["time"]["all"]
+    descent = stages.predict_descent(case, out, settings)["errors"]["time"]["all"]
+    row = {"cd_mse": fits[case.drag_model]["mse"], "climb": climb, "descent": descent}
+    cols, _ = art.read_parquet(out / "drag_fit.parquet")
+    if "cd_truth" in cols:
+        d = cols[f"cd_{case.drag_model}"] - cols["cd_truth"]
+        row["polar_truth_rms"] = float(np.sqrt(np.mean(d**2)))
+        row["derived_truth_rms"] = drag["truth"]["cd_rms_error"]
+    return row
+
+
+def variants(case):
+    yield "paper", dataclasses.replace(case, method="paper")
+    improved = dataclasses.replace(case, method="improved")
+    yield "improved (all)", improved
+    flags = dataclasses.asdict(case.improvements)
+    # Each improvement switched (off if on, on if off), then the altitude model's
+    # own value: it only feeds derive-drag when the table's rates are not used.
+    toggles = [(f,) for f in flags] + [("table_rates", "crossover_altitude")]
+    for names in toggles:
+        changes = {f: _toggled(flags[f]) for f in names}
+        imp = dataclasses.replace(case.improvements, **changes)
+        label = " and ".join(f"{f}={v}" for f, v in changes.items())
+        yield f"improved with {label}", dataclasses.replace(improved, improvements=imp)
+
+
+def _toggled(value):
+    if isinstance(value, bool):
+        return not value
+    return 0 if value else 3
+
+
+def fmt(row) -> str:
+    c, d = row["climb"], row["descent"]
+    truth = f"{row['polar_truth_rms']:.2e}" if "polar_truth_rms" in row else "-"
+    return (f"| {c['mape_pct']:.3f} | {c['min_pct']:+.3f} .. {c['max_pct']:+.3f} "
+            f"| {d['mape_pct']:.3f} | {d['min_pct']:+.3f} .. {d['max_pct']:+.3f} "
+            f"| {row['cd_mse']:.3e} | {truth} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/b737-400.yaml")
+    ap.add_argument("--out", default="bench/ablation.md")
+    args = ap.parse_args()
+    case = load_case(args.config)
+    lines = [
+        f"# Ablation of the improved method: {case.case}",
+        "",
+        f"`python bench/ablation.py --config {args.config}` (fast GA profile), "
+        f"{datetime.date.today().isoformat()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}.",
+        "",
+        "Time to climb / to descend errors against the table; C_D MSE of the selected polar "
+        "against the derived points; RMS of the fitted polar against the truth polar at the "
+        "same (C_L, M).",
+        "",
+        "| variant | climb MAPE % | climb min..max % | descent MAPE % | descent min..max % "
+        "| C_D MSE | polar vs truth RMS |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (name, variant) in enumerate(variants(case)):
+            row = run(variant, Path(tmp) / str(i))
+            lines.append(f"| {name} " + fmt(row))
+            print(lines[-1], flush=True)
+    lines += ["", f"Wall time {time.perf_counter() - started:.0f} s."]
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
