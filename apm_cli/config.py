@@ -65,6 +65,7 @@ class Engines:
     scaling: str
     reference_name: str
     reference_takeoff_thrust_lbf: float
+    rating_breaks_ft: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,12 @@ class Improvements:
                                table's weight along the descent
     ``polar_altitude_degree``  altitude terms of the polar above the crossover
                                (0: Eq. 13 as published)
+    ``rate_weighted_polar``    the polar fit minimises the error of the rate of
+                               climb it implies, not of C_D
+    ``thrust_rating_breaks``   one Eq. (4) per band between the engines'
+                               ``rating_breaks_ft`` (the thrust steps there)
+    ``derived_throttle``       beta_t(h) fitted to the throttle settings derived
+                               from the descent rates (else: to the times)
     ``throttle_hinge``         beta_t(h) gets a change of slope at the crossover
     =========================  ==================================================
     """
@@ -114,6 +121,9 @@ class Improvements:
     table_rates: bool = True
     fuel_burn: bool = True
     polar_altitude_degree: int = 3
+    rate_weighted_polar: bool = True
+    thrust_rating_breaks: bool = True
+    derived_throttle: bool = True
     throttle_hinge: bool = False  # measured: no gain on the bundled data (bench/ablation.md)
 
 
@@ -332,7 +342,7 @@ def load_case(path: str | Path) -> Case:
 
     e = r.section(top.get("engines", _ABSENT), "engines",
                   {"name", "count", "takeoff_thrust_lbf", "reference_point_thrust_lbf",
-                   "reference_point", "scaling", "reference_engine"},
+                   "reference_point", "scaling", "reference_engine", "rating_breaks_ft"},
                   {"name", "count", "takeoff_thrust_lbf", "reference_engine"})
     rp = r.section(e.get("reference_point"), "engines.reference_point",
                    {"mach", "altitude_ft"}, set())
@@ -344,7 +354,15 @@ def load_case(path: str | Path) -> Case:
     if scaling != "takeoff" and ref_thrust is None and "reference_point_thrust_lbf" not in e:
         r.problem("engines.reference_point_thrust_lbf",
                   f"required when engines.scaling is {scaling!r}")
+    breaks = e.get("rating_breaks_ft", [])
+    if not (isinstance(breaks, list) and all(isinstance(b, int | float)
+                                             and not isinstance(b, bool) and 0 < b < 60000
+                                             for b in breaks) and breaks == sorted(breaks)):
+        r.problem("engines.rating_breaks_ft",
+                  f"must be an ascending list of altitudes in ft (0..60000), got {breaks!r}")
+        breaks = []
     engines = dict(
+        rating_breaks_ft=tuple(float(b) for b in breaks),
         name=r.value(e, "name", "engines.name", str),
         count=r.value(e, "count", "engines.count", int, None, _between(1, 8)),
         takeoff_thrust_lbf=r.value(e, "takeoff_thrust_lbf", "engines.takeoff_thrust_lbf", float,

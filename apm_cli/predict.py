@@ -16,7 +16,7 @@ import numpy as np
 from . import atmosphere as isa
 from . import physics
 from .errors import ApmError, InputError
-from .units import ft_to_m, m_s_to_ft_min, m_to_ft
+from .units import ft_min_to_m_s, ft_to_m, m_s_to_ft_min, m_to_ft  # noqa: F401
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
 
@@ -161,9 +161,10 @@ class ClimbModel:
 
 
 def breaks_ft(model) -> list[float]:
-    """Where dh/dt may jump: the crossover (the energy-share factor) and the
-    tropopause (dV/dh at constant Mach drops to zero there)."""
-    return [model.crossover_ft, float(m_to_ft(isa.H_TROP))]
+    """Where dh/dt may jump: the crossover (the energy-share factor), the
+    tropopause (dV/dh at constant Mach drops to zero there) and the thrust
+    model's rating breaks."""
+    return [model.crossover_ft, float(m_to_ft(isa.H_TROP)), *model.thrust.breaks_ft]
 
 
 def velocity_crossover_m(velocity, schedule) -> float:

@@ -60,12 +60,24 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
     m, h, t = table["mach"], table["altitude_ft"], table["thrust_lbf"]
     sc = thr.DEFAULT_SCALES
     degrees = case.model("thrust").degrees or thr.EQ4_DEGREES
-    X = thr.thrust_design(m, h * sc["altitude_ft"], degrees)
-    fit = fitting.fit_linear(X, t * sc["thrust_lbf"], thr.thrust_names(degrees),
-                             case.model("thrust"), settings, progress, "thrust")
-    base = thr.ThrustModel(fit.coef, sc, (float(m.min()), float(m.max())),
-                           (float(h.min()), float(h.max())), "takeoff", 1.0, 1.0, 35000.0, 1,
-                           degrees)
+    names = thr.thrust_names(degrees)
+    breaks = tuple(case.engines.rating_breaks_ft) if case.uses("thrust_rating_breaks") else ()
+    edges = [-np.inf, *breaks, np.inf]
+    fits, bands = [], []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (h > lo) & (h <= hi)
+        if sel.sum() < 2 * len(names):
+            raise InputError(f"{case.data.thrust}: only {int(sel.sum())} rows between the rating "
+                             f"breaks {lo:g} and {hi:g} ft; need at least {2 * len(names)}")
+        X = thr.thrust_design(m[sel], h[sel] * sc["altitude_ft"], degrees)
+        f = fitting.fit_linear(X, t[sel] * sc["thrust_lbf"], names, case.model("thrust"),
+                               settings, progress, "thrust")
+        fits.append(f)
+        bands.append({"altitude_ft": [float(h[sel].min()), float(h[sel].max())], **f.record()})
+    fit = fits[0]
+    base = thr.ThrustModel(np.array([f.coef for f in fits]) if breaks else fit.coef, sc,
+                           (float(m.min()), float(m.max())), (float(h.min()), float(h.max())),
+                           "takeoff", 1.0, 1.0, 35000.0, 1, degrees, breaks)
     model = base.for_engines(case.engines)
     pred = base.reference_thrust_lbf(m, h)
     met = fitting.metrics(pred - t, t)
@@ -77,22 +89,27 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
         "degrees": list(degrees),
         "normalisation": sc,
         **fit.record(),
+        "breaks_ft": list(breaks),
+        "bands": bands if breaks else None,
         "valid": {"mach": list(base.mach_range), "altitude_ft": list(base.altitude_range_ft)},
         "metrics": {**met, "unit": "lbf^2"},
         "reference_engine": case.engines.reference_name,
         "engines": case.engines.name,
         "scaling": model.scaling_record(),
         "sea_level_static_lbf": float(base.reference_thrust_lbf(0.0, 0.0)),
-        "bound_warnings": fit.bound_warnings,
+        "bound_warnings": [w for f in fits for w in f.bound_warnings],
         "provenance": art.provenance(case.path, [case.data.thrust], started),
     }
     art.write_json(out / "thrust.json", record)
     art.write_parquet(out / "thrust_residuals.parquet",
                       {"mach": m, "altitude_ft": h, "thrust_lbf": t, "thrust_model_lbf": pred,
                        "residual_lbf": pred - t})
-    _write_history(out, "thrust", {"thrust": fit.result})
-    return {"stage": "fit-thrust", "fits": {"thrust": {**met, "unit": "lbf^2",
-                                                       **_ga_summary(fit)}}}
+    _write_history(out, "thrust", {f"thrust_{i}" if i else "thrust": f.result
+                                   for i, f in enumerate(fits)})
+    ga_sum = _ga_summary(fit)
+    ga_sum["gap"] = max(f.result.gap or 0.0 for f in fits)
+    return {"stage": "fit-thrust", "method": case.method,
+            "fits": {"thrust": {**met, "unit": "lbf^2", **ga_sum}}}
 
 
 def load_thrust(case: Case, out: Path) -> thr.ThrustModel:
@@ -405,6 +422,7 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     h = cols["altitude_ft"]
     h_x = m_to_ft(case.climb_schedule.crossover_altitude_m)
     h_range = (float(h_x), float(max(h.max(), h_x + 1.0)))
+    weights = polar_weights(case, cols)
     polars, summary_fits, results = {}, {}, {}
     degree = case.polar_altitude_degree
     forms = [("ccdrdp", degree), ("ccdp", 0)]
@@ -415,8 +433,8 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
         design = dragm.ccdrdp_design(cl, mach) if form == "ccdrdp" else dragm.ccdp_design(cl, mach)
         if deg:
             design = np.hstack([design, dragm.altitude_design(h, h_range, deg)])
-        fit = fitting.fit_linear(design, cd, proto.names, case.model("drag"), settings,
-                                 progress, "drag")
+        fit = fitting.fit_linear(design * weights[:, None], cd * weights, proto.names,
+                                 case.model("drag"), settings, progress, "drag")
         polar = dragm.DragPolar(form, fit.coef, cl_range, m_range, deg, h_range)
         met = fitting.metrics(polar.cd(cl, mach, h) - cd, cd)
         key = form if (deg or not degree or form != "ccdrdp") else "ccdrdp_eq13"
@@ -425,14 +443,16 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
         summary_fits[key] = {**met, "unit": "-", **_ga_summary(fit)}
         results[key] = fit.result
     lo, hi = case.model("drag").bounds_for(dragm.SCDP_NAMES)
-    res = ga.minimize(dragm.ScdpObjective(cl, mach, cd), np.array(lo), np.array(hi), settings,
-                      progress)
+    res = ga.minimize(dragm.ScdpObjective(cl, mach, cd, weights), np.array(lo), np.array(hi),
+                      settings, progress)
     polar = dragm.DragPolar("scdp", np.asarray(res.coef), cl_range, m_range)
     met = fitting.metrics(polar.cd(cl, mach) - cd, cd)
     polars["scdp"] = {**polar.record(), "solver": res.to_dict(dragm.SCDP_NAMES), "metrics": met}
     summary_fits["scdp"] = {**met, "unit": "-", **_ga_summary(None, res)}
     results["scdp"] = res
     record = {"stage": "fit-drag", "method": case.method, "selected": case.drag_model,
+              "objective": ("MSE of the rate of climb each polar implies (weighted C_D)"
+                            if case.uses("rate_weighted_polar") else "MSE of C_D"),
               "polars": polars,
               "provenance": art.provenance(case.path, [out / "drag_points.parquet"], started)}
     fig = {"mach": mach, "cl": cl, "altitude_ft": h, "cd_derived": cd}
@@ -447,6 +467,19 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     art.write_parquet(out / "drag_fit.parquet", fig)
     _write_history(out, "drag", results)
     return {"stage": "fit-drag", "selected": case.drag_model, "fits": summary_fits}
+
+
+def polar_weights(case: Case, cols: dict) -> np.ndarray:
+    """Per-point weights of the polar fit: ones (the paper), or, with
+    ``improved.rate_weighted_polar``, dROC/dC_D = q S V / (m g X), so that the fit
+    minimises the error in the rate of climb the polar implies (Eq. 1), which is
+    what the prediction integrates. Normalised to unit RMS."""
+    n = cols["cd"].size
+    if not case.uses("rate_weighted_polar"):
+        return np.ones(n)
+    w = (cols["dynamic_pressure_pa"] * case.aircraft.wing_area_m2 * cols["tas_m_s"]
+         / (cols["mass_kg"] * isa.G0 * cols["climb_factor"]))
+    return w / np.sqrt(np.mean(w**2))
 
 
 def load_polar(case: Case, out: Path, form: str | None = None) -> dragm.DragPolar:

@@ -19,6 +19,8 @@ engines:
   reference_point_thrust_lbf: 5040   # at the reference point, per engine
   reference_point: {mach: 0.8, altitude_ft: 35000}
   scaling: takeoff                   # takeoff | reference_point | interpolated
+  rating_breaks_ft: [30000]          # the climb rating's segments change above 30,000 ft
+                                     # (both engines' tables step there: datasets/README.md)
   reference_engine:                  # the engine whose table fit-thrust fits
     name: JT9D-7A
     takeoff_thrust_lbf: 46150        # FAA type certificate E20EA, dry

@@ -91,13 +91,14 @@ def altitude_design(altitude_ft, altitude_range_ft, degree) -> np.ndarray:
 class ScdpObjective:
     """MSE of Eq. (5) over the derived points, vectorised over a GA population."""
 
-    def __init__(self, cl, mach, cd):
+    def __init__(self, cl, mach, cd, weights=None):
         self.cl = np.asarray(cl, dtype=float)
         self.mach = np.asarray(mach, dtype=float)
         self.cd = np.asarray(cd, dtype=float)
+        self.w2 = np.ones_like(self.cd) if weights is None else np.asarray(weights) ** 2
 
     def __call__(self, C):
-        return np.mean((scdp_eq5(C, self.cl, self.mach) - self.cd) ** 2, axis=-1)
+        return np.mean(self.w2 * (scdp_eq5(C, self.cl, self.mach) - self.cd) ** 2, axis=-1)
 
 
 @dataclass

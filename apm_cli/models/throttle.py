@@ -7,6 +7,15 @@ with the ``improved`` method adding a hinge at the crossover,
 constant CAS there. It is fitted by the GA to the descent table's times: the
 objective integrates the descent for every individual, so it is not linear in
 the coefficients. ``fixed`` uses the configured constant instead.
+
+``improved.derived_throttle``: as derive-drag does for the polar, solve the
+energy equation at every descent table point for the thrust that gives the
+table's rate of descent (or the altitude model's), turn it into a throttle
+setting, and fit ``beta_t(h) = sum_k b_k T_k(u) + sum_j c_j s^j`` (Chebyshev in
+the altitude mapped onto [-1, 1], plus terms in ``s = max(h - h_x, 0)``
+above the descent crossover) to those settings, weighted so that the fit
+minimises the error in the rate of descent. Linear in its coefficients: the
+GA fits it with a certificate.
 """
 
 from __future__ import annotations
@@ -60,8 +69,104 @@ class ThrottleObjective:
         return np.where(stalled | ~np.isfinite(mse), INFEASIBLE_MSE, mse)
 
 
+@dataclass(frozen=True)
+class DerivedThrottle:
+    """beta_t(h) fitted to the throttle settings derived at the table's points."""
+
+    coef: tuple[float, ...]
+    altitude_range_ft: tuple[float, float]
+    crossover_ft: float
+    degree: int = 3
+    hinge_degree: int = 2
+    # The climb rating that beta_t multiplies steps at its rating breaks, an idle
+    # setting does not: beta_t steps there by the opposite amount.
+    steps_ft: tuple[float, ...] = ()
+
+    def design(self, altitude_ft):
+        h = np.asarray(altitude_ft, dtype=float)
+        lo, hi = self.altitude_range_ft
+        u = 2.0 * (h - lo) / (hi - lo) - 1.0
+        cols = [np.polynomial.chebyshev.chebvander(u, self.degree)]
+        if self.hinge_degree:
+            s = np.maximum(h - self.crossover_ft, 0.0) / max(hi - self.crossover_ft, 1.0)
+            cols.append(np.stack([s**j for j in range(1, self.hinge_degree + 1)], axis=-1))
+        if self.steps_ft:
+            cols.append(np.stack([(h > b).astype(float) for b in self.steps_ft], axis=-1))
+        return np.concatenate(cols, axis=-1)
+
+    @property
+    def names(self) -> list[str]:
+        return ([f"b{k}" for k in range(self.degree + 1)]
+                + [f"c{j}" for j in range(1, self.hinge_degree + 1)]
+                + [f"s{i}" for i in range(1, len(self.steps_ft) + 1)])
+
+    def __call__(self, altitude_ft):
+        return self.design(altitude_ft) @ np.asarray(self.coef)
+
+
+def derive_throttle_points(case, model: pr.DescentModel, table):
+    """Throttle settings that reproduce the rate of descent at every table point.
+
+    Returns (altitude_ft, beta_t, weight): ``weight`` is dROD/dbeta = T V / (m g X),
+    the rate of descent [ft/min] per unit of throttle.
+    """
+    h = table["altitude_ft"]
+    if case.uses("table_rates") and "rod_ft_min" in table:
+        rod = table["rod_ft_min"]
+    else:
+        rod = model.altitude.roc_at(None, h, table["time_min"], allow_extrapolation=True)
+    state = pr.flight_state(model.velocity, model.thrust, h, model.mass_kg(h))
+    poly = model.polar.cl_polynomial(state.mach, state.altitude_ft)
+    rod_m_s = pr.ft_min_to_m_s(rod)
+    gamma = pr.physics.flight_path_angle_rad(rod_m_s, state.tas_m_s)
+    cl = pr.physics.lift_coefficient(state.mass_kg, gamma, state.q_pa, model.wing_area_m2)
+    drag = pr._horner(poly, cl) * state.q_pa * model.wing_area_m2
+    weight_n = state.mass_kg * pr.isa.G0
+    thrust = drag - weight_n * state.factor * rod_m_s / state.tas_m_s
+    beta = thrust / state.thrust_full_n
+    per_beta = pr.m_s_to_ft_min(state.thrust_full_n * state.tas_m_s / (weight_n * state.factor))
+    return h, beta, per_beta, rod
+
+
+def fit_derived(case, model: pr.DescentModel, table, settings, progress=None):
+    from . import fitting
+
+    h, beta, per_beta, rod = derive_throttle_points(case, model, table)
+    n_above = int(np.count_nonzero(h > model.crossover_ft))
+    proto = DerivedThrottle((), (float(h.min()), float(h.max())), model.crossover_ft,
+                            degree=3, hinge_degree=min(2, n_above),
+                            steps_ft=tuple(model.thrust.breaks_ft))
+    w = per_beta / np.sqrt(np.mean(per_beta**2))
+    X = proto.design(h)
+    fit = fitting.fit_linear(X * w[:, None], beta * w, proto.names, case.model("throttle"),
+                             settings, progress, "throttle", default_bounds=(-2.0, 2.0))
+    sched = DerivedThrottle(tuple(float(c) for c in fit.coef), proto.altitude_range_ft,
+                            proto.crossover_ft, proto.degree, proto.hinge_degree,
+                            proto.steps_ft)
+    rate_err = (sched(h) - beta) * per_beta
+    record = {
+        "model": "derived",
+        "expression": "beta_t = sum_k b_k T_k(u) + sum_j c_j s^j + sum_i s_i [h > step_i], u: "
+                      "altitude on [-1, 1] over altitude_range_ft, s = max(h - h_x, 0) / "
+                      "(h_top - h_x), steps at the thrust model's rating breaks",
+        "steps_ft": list(sched.steps_ft),
+        "coefficients": dict(zip(sched.names, sched.coef, strict=True)),
+        "altitude_range_ft": list(sched.altitude_range_ft),
+        "crossover_ft": sched.crossover_ft,
+        "rates_from": "table rod_ft_min" if case.uses("table_rates") and "rod_ft_min" in table
+                      else "altitude model",
+        "derived_beta": {"altitude_ft": h.tolist(), "beta": beta.tolist()},
+        "fit_rate_rmse_ft_min": float(np.sqrt(np.mean(rate_err**2))),
+        **fit.record(),
+        "bound_warnings": fit.bound_warnings,
+    }
+    return sched, record, fit.result
+
+
 def fit_or_fix(case, model: pr.DescentModel, table, settings, progress=None):
-    """The throttle schedule of the case: fitted by the GA, or the configured constant."""
+    """The throttle schedule of the case: derived, fitted by the GA, or a constant."""
+    if case.throttle == "fitted" and case.uses("derived_throttle"):
+        return fit_derived(case, model, table, settings, progress)
     if case.throttle == "fixed":
         sched = ThrottleSchedule((case.throttle_fixed, 0.0), model.crossover_ft)
         return sched, {"model": "fixed", "beta_t": case.throttle_fixed}, None

@@ -74,6 +74,9 @@ class ThrustModel:
     reference_altitude_ft: float
     engine_count: int
     degrees: tuple[int, int] = (2, 1)
+    # Climb-rating breaks [ft]: one coefficient set per band, ``coef`` (bands, n);
+    # a point at a break belongs to the band below it.
+    breaks_ft: tuple[float, ...] = ()
 
     def reference_thrust_lbf(self, mach, altitude_ft, allow_extrapolation=False):
         """Thrust of ONE reference engine [lbf] from Eq. (4)."""
@@ -92,7 +95,10 @@ class ThrustModel:
                     f"thrust model asked for {float(h.min()):.0f}..{float(h.max()):.0f} ft, "
                     f"outside its fitted range {lo:.0f}..{hi:.0f} ft"
                 )
-        t_n = thrust_eq4(self.coef, m, h * self.scales["altitude_ft"], self.degrees)
+        X = thrust_design(m, h * self.scales["altitude_ft"], self.degrees)
+        coefs = np.atleast_2d(np.asarray(self.coef, dtype=float))
+        band = np.searchsorted(np.asarray(self.breaks_ft, dtype=float), h, side="left")
+        t_n = np.einsum("...p,...p->...", X, coefs[band])
         return t_n / self.scales["thrust_lbf"]
 
     def ratio(self, altitude_ft):
@@ -115,7 +121,12 @@ class ThrustModel:
     def from_record(cls, record: dict, engines: Engines | None = None) -> ThrustModel:
         """Rebuild from thrust.json (or the published coefficients) for ``engines``."""
         degrees = tuple(record.get("degrees", (2, 1)))
-        coef = np.array([record["coefficients"][n] for n in thrust_names(degrees)])
+        names = thrust_names(degrees)
+        bands = record.get("bands")
+        if bands:
+            coef = np.array([[b["coefficients"][n] for n in names] for b in bands])
+        else:
+            coef = np.array([record["coefficients"][n] for n in names])
         scales = record.get("normalisation", DEFAULT_SCALES)
         valid = record.get("valid", {})
         model = cls(
@@ -129,6 +140,7 @@ class ThrustModel:
             reference_altitude_ft=35000.0,
             engine_count=1,
             degrees=degrees,
+            breaks_ft=tuple(record.get("breaks_ft", ())),
         )
         if engines is None:
             sc = record.get("scaling")
