@@ -164,7 +164,7 @@ def breaks_ft(model) -> list[float]:
     """Where dh/dt may jump: the crossover (the energy-share factor), the
     tropopause (dV/dh at constant Mach drops to zero there) and the thrust
     model's rating breaks."""
-    return [model.crossover_ft, float(m_to_ft(isa.H_TROP)), *model.thrust.breaks_ft]
+    return [model.crossover_ft, float(m_to_ft(isa.H_TROP)), *getattr(model.thrust, "breaks_ft", ())]
 
 
 def velocity_crossover_m(velocity, schedule) -> float:

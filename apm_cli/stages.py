@@ -107,7 +107,13 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
     _write_history(out, "thrust", {f"thrust_{i}" if i else "thrust": f.result
                                    for i, f in enumerate(fits)})
     ga_sum = _ga_summary(fit)
-    ga_sum["gap"] = max(f.result.gap or 0.0 for f in fits)
+    if len(fits) > 1:  # one fit per rating band: the whole table's MSEs are row-weighted
+        counts = np.array([np.count_nonzero((h > lo) & (h <= hi)) for lo, hi in
+                           zip(edges[:-1], edges[1:], strict=True)], dtype=float)
+        cert = float(np.dot(counts, [f.result.certificate_mse for f in fits]) / counts.sum())
+        ga_mse = float(np.dot(counts, [f.result.mse for f in fits]) / counts.sum())
+        ga_sum.update(certificate_mse=cert, ga_mse=ga_mse, gap=(ga_mse - cert) / cert,
+                      wall_time_s=sum(f.result.wall_time_s for f in fits))
     return {"stage": "fit-thrust", "method": case.method,
             "fits": {"thrust": {**met, "unit": "lbf^2", **ga_sum}}}
 

@@ -96,8 +96,8 @@ def test_the_copied_case_loads_and_applies_defaults(tmp_path, base):
                   ("models", DELETE), ("report", DELETE), ("method", DELETE))
     case = load_case(write(tmp_path, raw))
     assert case.method == "improved"
-    assert case.drag_model == "ccdrdp" and case.rate_source == "auto"
-    assert case.drag_altitude_degree == 3
+    assert case.drag_model == "ccdrdp" and case.improvements.table_rates
+    assert case.improvements.polar_altitude_degree == 3
     assert case.throttle == "fitted" and case.throttle_fixed == 0.1
     assert case.step_ft == 50.0
     assert case.models == {} and case.table2_factors == {}

@@ -86,7 +86,7 @@ class ThrustModel:
             tol = 1e-9
             if np.any(m < self.mach_range[0] - tol) or np.any(m > self.mach_range[1] + tol):
                 raise RangeError(
-                    f"thrust model asked for Mach {float(m.max()):.3f}..{float(m.min()):.3f}, "
+                    f"thrust model asked for Mach {float(m.min()):.3f}..{float(m.max()):.3f}, "
                     f"outside its fitted range {self.mach_range[0]:g}..{self.mach_range[1]:g}"
                 )
             lo, hi = self.altitude_range_ft

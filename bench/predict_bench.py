@@ -1,0 +1,127 @@
+"""Benchmark of predict-climb's compute: apm_cli.predict.predict_climb on 11 x 27 points.
+
+    python bench/predict_bench.py [--build DIR] [--config configs/b737-400.yaml]
+                                  [--repeat 5] [--out bench/predict_results.md]
+
+The model is loaded once from a build folder (``--build``, default
+``build/<case>``). When that folder lacks the artefacts predict-climb reads,
+they are built into a temp folder first (fit-thrust, fit-altitude,
+fit-velocity, derive-drag, fit-drag with the case's GA profile; ~10 s). The
+timed call is the library's ``predict_climb(case, model, table)``, which
+integrates every weight twice (the step and half the step, for the
+convergence figure). Best of ``--repeat`` runs; target under 0.5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from apm_cli import artefacts as art
+from apm_cli import predict, stages
+from apm_cli.config import load_case
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET_S = 0.5
+NEEDED = ("thrust.json", "altitude_climb.json", "velocity_climb.json", "drag.json")
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def has_build(folder: Path) -> bool:
+    return all((folder / n).is_file() for n in NEEDED)
+
+
+def build_into(case, tmp: Path) -> str:
+    """Run the stages predict-climb depends on into ``tmp``."""
+    settings = case.ga_settings()
+    started = time.perf_counter()
+    stages.fit_thrust(case, tmp, settings)
+    stages.fit_altitude(case, tmp, settings)
+    stages.fit_velocity(case, tmp, settings)
+    stages.derive_drag(case, tmp)
+    stages.fit_drag(case, tmp, settings)
+    note = f"a temp build ({time.perf_counter() - started:.1f} s to fit)"
+    print(note, file=sys.stderr)
+    return note
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=ROOT / "configs" / "b737-400.yaml")
+    p.add_argument("--build", type=Path, default=None,
+                   help="build folder with the fitted models (default build/<case>)")
+    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--out", type=Path, default=ROOT / "bench" / "predict_results.md")
+    args = p.parse_args(argv)
+
+    case = load_case(args.config)
+    folder = args.build or ROOT / "build" / case.case
+    if has_build(folder):
+        return run(case, folder, str(folder), args)
+    with tempfile.TemporaryDirectory(prefix="apm-bench-") as tmp:
+        source = build_into(case, Path(tmp))
+        return run(case, Path(tmp), source, args)
+
+
+def run(case, folder: Path, source: str, args) -> int:
+    table = art.read_table(case.data.climb, "climb")
+    model = predict.ClimbModel.from_stage(case, folder)
+    n_w = np.unique(table["weight_kg"]).size
+    n_h = np.unique(table["altitude_ft"]).size
+    times = []
+    for _ in range(args.repeat):
+        start = time.perf_counter()
+        result = predict.predict_climb(case, model, table)
+        times.append(time.perf_counter() - start)
+    best, median = min(times), float(np.median(times))
+    mape = result["errors"]["time"]["all"]["mape_pct"]
+
+    machine = f"{os.cpu_count()} cores ({cpu_model()})"
+    date = dt.date.today().isoformat()
+    rows = [
+        ("points", f"{n_w} weights x {n_h} altitudes = {table['weight_kg'].size}"),
+        ("step", f"{model.step_ft:g} ft (and {model.step_ft / 2:g} ft for the convergence check)"),
+        ("best of " + str(args.repeat), f"{best:.3f} s"),
+        ("median", f"{median:.3f} s"),
+        ("target", f"< {TARGET_S} s: {'met' if best < TARGET_S else 'NOT met'}"),
+        ("MAPE (check)", f"{mape:.3f} %"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print(f"predict-climb compute, method {case.method}, {machine}, {date}")
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+
+    text = [f"## predict-climb, {date}", "",
+            f"Machine: {machine}; Python {platform.python_version()}, numpy {np.__version__}. "
+            f"Case {case.case}, method {case.method}, models from {source}. The machine may "
+            "have been shared with other jobs while this ran.", "",
+            "| quantity | value |", "|---|---|"]
+    text += [f"| {k} | {v} |" for k, v in rows]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    header = "" if args.out.exists() else (
+        "# predict-climb benchmark\n\n`bench/predict_bench.py`: time of "
+        "`apm_cli.predict.predict_climb(case, model, table)`, best of N.\n\n")
+    with args.out.open("a") as f:
+        f.write(header + "\n".join(text) + "\n\n")
+    return 0 if best < TARGET_S else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

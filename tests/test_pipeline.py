@@ -1,0 +1,133 @@
+"""End to end: every stage on the bundled B737-400 case, once per method per session.
+
+The builds are shared with test_models, test_physics and test_predict through
+:func:`build` (a per-session cache, so the GA runs once per method whatever
+the number of test files that ask for it). Each build runs fit-thrust,
+fit-altitude, fit-velocity, derive-drag, fit-drag, predict-climb and
+predict-descent with the case's fast GA profile into a temp folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from apm_cli import artefacts as art
+from apm_cli import stages
+from apm_cli.config import Case, load_case
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "b737-400.yaml"
+TABLE2 = ROOT / "datasets" / "paper" / "table2.yaml"
+METHODS = ("improved", "paper")
+
+STAGE_ARTEFACTS = (
+    "thrust.json", "thrust_residuals.parquet",
+    "altitude_climb.json", "altitude_descent.json",
+    "velocity_climb.json", "velocity_descent.json",
+    "drag_points.parquet", "drag.json",
+    "climb_prediction.parquet", "descent_prediction.parquet",
+)
+
+
+@dataclass
+class Build:
+    """One method's artefacts and the summaries its stages returned."""
+
+    case: Case
+    out: Path
+    summary: dict[str, dict]
+
+
+_BUILDS: dict[str, Build] = {}
+
+
+def case_for(method: str) -> Case:
+    return dataclasses.replace(load_case(CONFIG), method=method)
+
+
+def build(method: str, tmp_path_factory) -> Build:
+    """Run every stage of ``method`` once per session; later calls reuse it."""
+    if method not in _BUILDS:
+        case = case_for(method)
+        out = tmp_path_factory.mktemp(f"build-{method}")
+        settings = case.ga_settings()
+        summary = {
+            "fit-thrust": stages.fit_thrust(case, out, settings),
+            "fit-altitude": stages.fit_altitude(case, out, settings),
+            "fit-velocity": stages.fit_velocity(case, out, settings),
+            "derive-drag": stages.derive_drag(case, out),
+            "fit-drag": stages.fit_drag(case, out, settings),
+            "predict-climb": stages.predict_climb(case, out),
+            "predict-descent": stages.predict_descent(case, out, settings),
+        }
+        _BUILDS[method] = Build(case, out, summary)
+    return _BUILDS[method]
+
+
+def table2() -> dict[str, dict]:
+    return {r["name"]: r for r in yaml.safe_load(TABLE2.read_text())["rows"]}
+
+
+@pytest.fixture(scope="session", params=METHODS)
+def any_build(request, tmp_path_factory) -> Build:
+    return build(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def both(tmp_path_factory) -> dict[str, Build]:
+    return {m: build(m, tmp_path_factory) for m in METHODS}
+
+
+def test_every_stage_writes_its_artefacts_with_provenance(any_build):
+    for name in STAGE_ARTEFACTS:
+        assert (any_build.out / name).is_file(), name
+    prov = art.read_json(any_build.out / "thrust.json")["provenance"]
+    assert [Path(i["path"]).resolve() for i in prov["inputs"]] == [any_build.case.data.thrust]
+    assert prov["inputs"][0]["sha256"] == art.sha256_file(any_build.case.data.thrust)
+    assert len(prov["config"]["sha256"]) == 64
+
+
+def test_predictions_cover_every_table_row(any_build):
+    climb, meta = art.read_parquet(any_build.out / "climb_prediction.parquet")
+    descent, dmeta = art.read_parquet(any_build.out / "descent_prediction.parquet")
+    assert climb["time_pred_min"].shape == (297,)
+    assert descent["time_pred_min"].shape == (28,)
+    for cols in (climb, descent):
+        for name, v in cols.items():
+            assert np.all(np.isfinite(v)), name
+    assert meta["failures"] == [] and dmeta["failures"] == []
+    assert meta["method"] == any_build.case.method
+
+
+def test_table2_side_by_side(both):
+    """Table 2 next to both methods; the improved times beat the paper's own MSEs."""
+    paper = table2()
+    rows = {
+        "T": lambda s: s["fit-thrust"]["fits"]["thrust"]["mse"],
+        "C_D": lambda s: s["fit-drag"]["fits"]["ccdrdp"]["mse"],
+        "h_climb": lambda s: s["fit-altitude"]["fits"]["altitude_climb"]["mse"],
+        "V_climb": lambda s: s["fit-velocity"]["fits"]["velocity_climb"]["mse"],
+        "h_descent": lambda s: s["fit-altitude"]["fits"]["altitude_descent"]["mse"],
+        "V_descent": lambda s: s["fit-velocity"]["fits"]["velocity_descent"]["mse"],
+        "time_to_climb": lambda s: s["predict-climb"]["errors"]["time"]["all"]["mse"],
+        "time_to_descent": lambda s: s["predict-descent"]["errors"]["time"]["all"]["mse"],
+        "dhdt_climb":
+            lambda s: s["predict-climb"]["errors"]["rate_vs_derivation"]["all"]["mse"],
+        "dhdt_descent":
+            lambda s: s["predict-descent"]["errors"]["rate_vs_derivation"]["all"]["mse"],
+    }
+    print(f"\n{'Table 2 row':16s} {'paper (Table 2)':>16s} {'improved':>14s} {'paper method':>14s}")
+    values = {}
+    for name, get in rows.items():
+        values[name] = {m: float(get(both[m].summary)) for m in METHODS}
+        print(f"{name:16s} {paper[name]['mse']:16.6g} {values[name]['improved']:14.6g} "
+              f"{values[name]['paper']:14.6g}  {paper[name]['unit']}")
+    for name in ("time_to_climb", "time_to_descent"):
+        assert values[name]["improved"] <= paper[name]["mse"], name
+        assert values[name]["improved"] < values[name]["paper"], name
