@@ -12,18 +12,20 @@ OUT    := build/$(CASE)
 PAPER  := $(OUT)/paper
 SRC    := pyproject.toml $(shell find apm_cli -name '*.py') $(wildcard configs/ga/*.yaml)
 STAMP  := $(VENV)/.installed-stamp
-DATA   := datasets/jt9d-7a/thrust.parquet datasets/b737-400/climb.parquet \
-          datasets/b737-400/descent.parquet
+DATA   := datasets/jt9d-7a/thrust.parquet datasets/$(CASE)/climb.parquet \
+          datasets/$(CASE)/descent.parquet
 DEPS   := $(CONFIG) $(SRC) $(STAMP)
 STAGE_FLAGS := --config $(CONFIG) --quiet
 
-.PHONY: all test datasets bench clean help
+.PHONY: all test datasets bench fleet clean help
 
 ## all: set up .venv and run every stage for the default case into build/<case>/
 all: $(OUT)/report/report.html
 
-## test: set up .venv, run the test suite, then the pipeline and the Table 2 check
+## test: set up .venv, the pipeline, the test suite (with the optional openap and dask
+##       extras, so the regeneration and Dask tests run) and the Table 2 check
 test: $(STAMP) $(OUT)/report/table2.json
+	$(BIN)/python -m pip install --quiet -e '.[datasets,dask]'
 	$(BIN)/pytest -q
 	$(APM) report $(STAGE_FLAGS) --out $(OUT) --check-table2
 
@@ -78,6 +80,15 @@ bench: $(STAMP)
 	$(BIN)/python bench/ga_bench.py
 	$(BIN)/python bench/predict_bench.py
 	$(BIN)/python bench/ablation.py --config $(CONFIG)
+
+EXECUTOR  ?= local
+SCHEDULER ?=
+FLEET     ?= $(wildcard configs/*.yaml)
+
+## fleet: rebuild every case in FLEET (both methods) on one executor: EXECUTOR=dask [SCHEDULER=tcp://host:8786]
+fleet: $(STAMP)
+	$(if $(filter dask,$(EXECUTOR)),$(BIN)/python -m pip install --quiet -e '.[dask]')
+	$(BIN)/python -m apm_cli.fleet $(FLEET) --executor $(EXECUTOR) $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --out build
 
 ## clean: remove build/ (keeps .venv)
 clean:

@@ -55,6 +55,20 @@ ProfileOpt = Annotated[
 MethodOpt = Annotated[
     str | None, typer.Option("--method", help="paper | improved \\[default: the case's method].")
 ]
+ExecutorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--executor", help="Where GA runs execute: local | dask \\[default: the profile's]."
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Dask scheduler address, e.g. tcp://host:8786 "
+        "\\[default: a local cluster]; implies --executor dask.",
+    ),
+]
 StrictOpt = Annotated[
     bool, typer.Option("--strict", help="Exit 1 if a trajectory cannot be completed.")
 ]
@@ -113,7 +127,17 @@ class _Run:
     def out(self) -> Path:
         return self._out or Path("build") / self.case.case
 
-    def settings(self, workers=None, seed=None, profile=None):
+    def settings(self, workers=None, seed=None, profile=None, executor=None, scheduler=None):
+        """The GA profile with the command's overrides; a Dask client for the command's
+        fits when the executor is dask (closed when the command ends)."""
+        from .ga import executors
+
+        s = self._profile(workers, seed, profile, executor, scheduler)
+        self._session = executors.session(s)
+        self._session.__enter__()
+        return s
+
+    def _profile(self, workers, seed, profile, executor, scheduler):
         case = self.case
         if profile is not None:
             from .ga import load_profile
@@ -123,7 +147,10 @@ class _Run:
                 s = s.replace(seed=case.ga.seed)
         else:
             s = case.ga_settings()
-        changes = {k: v for k, v in {"workers": workers, "seed": seed}.items() if v is not None}
+        if scheduler is not None and executor is None:
+            executor = "dask"
+        given = {"workers": workers, "seed": seed, "executor": executor, "scheduler": scheduler}
+        changes = {k: v for k, v in given.items() if v is not None}
         return s.replace(**changes) if changes else s
 
     def ga_progress(self, label: str):
@@ -159,6 +186,9 @@ class _Run:
         bar = getattr(self, "_bar", None)
         if bar is not None:
             bar.stop()
+        session = getattr(self, "_session", None)
+        if session is not None:
+            session.__exit__(None, None, None)
         if exc is None or isinstance(exc, typer.Exit | SystemExit):
             return False
         if isinstance(exc, ApmError):
@@ -274,6 +304,8 @@ def fit_thrust_cmd(
     workers: WorkersOpt = None,
     seed: SeedOpt = None,
     profile: ProfileOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ):
     """Fit the propulsive model, Eq. (4), to the reference engine's thrust table."""
     from . import stages
@@ -281,7 +313,10 @@ def fit_thrust_cmd(
     with _Run(config, out, json_, quiet, debug, method) as r:
         r.show(
             stages.fit_thrust(
-                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-thrust")
+                r.case,
+                r.out,
+                r.settings(workers, seed, profile, executor, scheduler),
+                r.ga_progress("fit-thrust"),
             )
         )
 
@@ -297,6 +332,8 @@ def fit_altitude_cmd(
     workers: WorkersOpt = None,
     seed: SeedOpt = None,
     profile: ProfileOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ):
     """Fit the climb and descent altitude models (Eqs. 14/17, or crossover-aware)."""
     from . import stages
@@ -304,7 +341,10 @@ def fit_altitude_cmd(
     with _Run(config, out, json_, quiet, debug, method) as r:
         r.show(
             stages.fit_altitude(
-                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-altitude")
+                r.case,
+                r.out,
+                r.settings(workers, seed, profile, executor, scheduler),
+                r.ga_progress("fit-altitude"),
             )
         )
 
@@ -320,6 +360,8 @@ def fit_velocity_cmd(
     workers: WorkersOpt = None,
     seed: SeedOpt = None,
     profile: ProfileOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ):
     """Fit the TAS models (Eqs. 16/19), or take the exact schedule (improved)."""
     from . import stages
@@ -327,7 +369,10 @@ def fit_velocity_cmd(
     with _Run(config, out, json_, quiet, debug, method) as r:
         r.show(
             stages.fit_velocity(
-                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-velocity")
+                r.case,
+                r.out,
+                r.settings(workers, seed, profile, executor, scheduler),
+                r.ga_progress("fit-velocity"),
             )
         )
 
@@ -366,6 +411,8 @@ def fit_drag_cmd(
     workers: WorkersOpt = None,
     seed: SeedOpt = None,
     profile: ProfileOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ):
     """Fit CCDRDP, Eq. (13), and the SCDP and CCDP baselines to the derived points."""
     from . import stages
@@ -373,7 +420,10 @@ def fit_drag_cmd(
     with _Run(config, out, json_, quiet, debug, method) as r:
         r.show(
             stages.fit_drag(
-                r.case, r.out, r.settings(workers, seed, profile), r.ga_progress("fit-drag")
+                r.case,
+                r.out,
+                r.settings(workers, seed, profile, executor, scheduler),
+                r.ga_progress("fit-drag"),
             )
         )
 
@@ -413,6 +463,8 @@ def predict_descent_cmd(
     workers: WorkersOpt = None,
     seed: SeedOpt = None,
     profile: ProfileOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
     strict: StrictOpt = False,
     polar: PolarOpt = None,
 ):
@@ -424,7 +476,7 @@ def predict_descent_cmd(
             stages.predict_descent(
                 r.case,
                 r.out,
-                r.settings(workers, seed, profile),
+                r.settings(workers, seed, profile, executor, scheduler),
                 strict,
                 r.ga_progress("throttle"),
                 polar,
@@ -483,8 +535,9 @@ def report_cmd(
                 )
             if failing:
                 raise typer.Exit(1)
-            extra = "".join(f", {k} within {v:g} x (see {r.case.path})"
-                            for k, v in sorted(per_row.items()))
+            extra = "".join(
+                f", {k} within {v:g} x (see {r.case.path})" for k, v in sorted(per_row.items())
+            )
             err_console.print(
                 f"[green]Table 2 check: every row within {factor:g} x the paper's MSE"
                 f"{extra}[/green]",

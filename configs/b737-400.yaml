@@ -72,9 +72,11 @@ models:                              # coefficient bounds in normalised units [-
 
 report:
   # Allowed ratio ours / paper per Table 2 row in `apm report --check-table2` (1.0
-  # unless set). T: Eq. (4)'s bound-constrained least-squares optimum on the bundled
-  # JT9D-like table is 668,469 lbf^2 (the GA reaches it: gap 0), 5.45 x the paper's
-  # 122,675 on its own table; OpenAP's thrust falls with Mach at low altitude in a way
-  # no quadratic in M follows. Out of reach with the paper's thrust form on these
-  # data (README, "Table 2"); the factor still catches any regression beyond it.
-  table2_factors: {T: 5.6}
+  # unless set; the check applies to this case's method). T: the bundled JT9D-like
+  # table comes from OpenAP's thrust model, whose Mach dependence at low altitude no
+  # quadratic in M follows: Eq. (4)'s certified least-squares optimum on it is
+  # 668,469 lbf^2 (5.45 x the paper's 122,675 on its own table), and 471,757 lbf^2
+  # (3.85 x) with one Eq. (4) per rating band (improved). Out of reach with the
+  # paper's thrust form on these data (README, "Table 2"); the factor still fails
+  # any regression beyond it.
+  table2_factors: {T: 4.0}

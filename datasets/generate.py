@@ -1,6 +1,7 @@
 """Generate the reference "flight-manual" tables and their truth from openap 2.6.2.
 
-Run as ``python datasets/generate.py [--out DIR]`` (``make datasets``); needs the
+Run as ``python datasets/generate.py [--out DIR] [--case NAME ...]`` (``make datasets``;
+every case by default: B737-400 and A320); needs the
 ``datasets`` extra (``pip install .[datasets]``, which pins ``openap==2.6.2``).
 Deterministic: the same openap/numpy give bit-identical Parquet files. Every
 choice made here is documented in ``datasets/README.md``.
@@ -19,6 +20,7 @@ import os
 import tempfile
 from importlib.metadata import version
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -34,7 +36,8 @@ LBF_N = 4.4482216152605
 NM_M = 1852.0
 G0 = 9.80665  # openap's g0, used by its lift equation too
 
-# B737-400 case (OpenAP type B734).
+# B737-400 case (OpenAP type B734). The module-level names are that case's values;
+# every case, this one included, is a ``Spec`` in ``CASES`` below.
 AC = "B734"
 ENGINE = "CFM56-3B-2"
 CLIMB_START_FT = 1500.0
@@ -76,6 +79,62 @@ JT9D7A = {
 JT9D_HOST = ("B744", "JT9D-7F")  # openap Thrust object whose figures are replaced
 JT9D_MAX_CAS_KT = 500.0  # faster grid points are dropped (far beyond the 747's VMO)
 
+
+
+class Spec(NamedTuple):
+    """One generated aircraft case: everything aircraft-specific in this script.
+
+    (A NamedTuple, not a dataclass: tests load this file with importlib without
+    registering it in sys.modules, which dataclasses need.)"""
+
+    folder: str  # output folder under datasets/
+    name: str  # for aircraft.yaml
+    ac: str  # openap typecode
+    engine: str  # openap engine name
+    climb_start_ft: float
+    climb_cas_low_kt: float
+    climb_cas_kt: float
+    climb_mach: float
+    accel_alt_ft: float  # level acceleration low_cas -> cas here
+    climb_levels_ft: np.ndarray
+    climb_weights_kg: np.ndarray
+    descent_top_ft: float
+    descent_end_ft: float
+    descent_mach: float
+    descent_cas_kt: float
+    descent_low_cas_kt: float  # below decel_alt_ft; a level idle deceleration if != cas
+    decel_alt_ft: float
+    descent_mass_kg: float
+    descent_levels_ft: np.ndarray
+    t_top_heaviest_min: tuple[float, float]  # sanity range: heaviest weight, top level
+
+
+B737 = Spec(
+    folder="b737-400", name="Boeing 737-400 (OpenAP B734)", ac=AC, engine=ENGINE,
+    climb_start_ft=CLIMB_START_FT, climb_cas_low_kt=CLIMB_CAS_LOW_KT,
+    climb_cas_kt=CLIMB_CAS_KT, climb_mach=CLIMB_MACH, accel_alt_ft=ACCEL_ALT_FT,
+    climb_levels_ft=CLIMB_LEVELS_FT, climb_weights_kg=CLIMB_WEIGHTS_KG,
+    descent_top_ft=DESCENT_TOP_FT, descent_end_ft=DESCENT_END_FT, descent_mach=DESCENT_MACH,
+    descent_cas_kt=DESCENT_CAS_KT, descent_low_cas_kt=DESCENT_CAS_KT, decel_alt_ft=10000.0,
+    descent_mass_kg=DESCENT_MASS_KG, descent_levels_ft=DESCENT_LEVELS_FT,
+    t_top_heaviest_min=(25.0, 45.0),
+)
+
+# Airbus A320-214 (OpenAP type A320, its default engine CFM56-5B4).
+A320 = Spec(
+    folder="a320", name="Airbus A320 (OpenAP A320)", ac="A320", engine="CFM56-5B4",
+    climb_start_ft=1500.0, climb_cas_low_kt=250.0, climb_cas_kt=300.0, climb_mach=0.78,
+    accel_alt_ft=10000.0,
+    climb_levels_ft=np.arange(10000.0, 36000.0 + 1.0, 1000.0),  # 27 levels
+    climb_weights_kg=np.arange(50000.0, 72500.0 + 1.0, 2500.0),  # 10 weights
+    descent_top_ft=37000.0, descent_end_ft=1500.0, descent_mach=0.78, descent_cas_kt=280.0,
+    descent_low_cas_kt=250.0, decel_alt_ft=10000.0, descent_mass_kg=60000.0,
+    descent_levels_ft=np.arange(10000.0, 37000.0 + 1.0, 1000.0),  # 28 levels
+    t_top_heaviest_min=(20.0, 45.0),
+)
+
+CASES = {c.folder: c for c in (B737, A320)}
+
 GRID_MACH = np.round(np.arange(19) * 0.05, 10)  # 0..0.9
 GRID_ALT_FT = np.arange(46) * 1000.0  # 0..45,000 ft
 POLAR_MACH = np.round(np.arange(0.30, 0.85 + 1e-9, 0.01), 10)
@@ -87,7 +146,7 @@ POLAR_ALT_FT = 30000.0
 class OpenAP:
     """The openap objects used, created once."""
 
-    def __init__(self) -> None:
+    def __init__(self, spec: Spec = B737) -> None:
         import warnings
 
         import openap
@@ -97,15 +156,20 @@ class OpenAP:
         if got != OPENAP_VERSION:
             raise SystemExit(f"openap=={OPENAP_VERSION} is required, found {got}")
         self.aero = aero
-        self.prop = openap.prop.aircraft(AC)
-        self.thrust = openap.Thrust(ac=AC, eng=ENGINE)
+        ac, eng = spec.ac, spec.engine
+        self.prop = openap.prop.aircraft(ac)
+        self.thrust = openap.Thrust(ac=ac, eng=eng)
         with warnings.catch_warnings():
             # openap warns that its wave-drag term is "experimental"; it is used on purpose.
             warnings.filterwarnings("ignore", message=".*[Ww]ave drag is experimental")
-            self.drag = openap.Drag(ac=AC, wave_drag=True)
-        self.fuel = openap.FuelFlow(ac=AC, eng=ENGINE)
+            self.drag = openap.Drag(ac=ac, wave_drag=True)
+        self.fuel = openap.FuelFlow(ac=ac, eng=eng)
         self.n_eng = int(self.thrust.eng_number)
         self.wing_area = float(self.prop["wing"]["area"])
+        # openap's Drag.clean uses t/c = 0.12 (Obert 2009) where its aircraft data has none.
+        tc = self.prop["wing"]["t/c"]
+        self.tc_default = tc is None
+        self.tc = 0.12 if tc is None else tc
 
 
 def _kt(v_m_s):
@@ -158,10 +222,13 @@ def schedule_tas(branch, h_m):
     return v, dv2 / (2.0 * v)
 
 
-def check_schedule_derivative() -> float:
+def check_schedule_derivative(spec: Spec = B737) -> float:
     """Largest relative difference of the analytic dV/dh and a central difference."""
     worst = 0.0
-    for branch in (("cas", 250 * KT_M_S), ("cas", 280 * KT_M_S), ("mach", 0.74)):
+    branches = [("cas", spec.climb_cas_low_kt * KT_M_S), ("cas", spec.climb_cas_kt * KT_M_S),
+                ("mach", spec.climb_mach), ("mach", spec.descent_mach),
+                ("cas", spec.descent_cas_kt * KT_M_S), ("cas", spec.descent_low_cas_kt * KT_M_S)]
+    for branch in dict.fromkeys(branches):
         h = np.linspace(500.0, 10900.0, 40)
         _, d = schedule_tas(branch, h)
         num = (schedule_tas(branch, h + 0.5)[0] - schedule_tas(branch, h - 0.5)[0]) / 1.0
@@ -275,18 +342,22 @@ def integrate_levels(oa, y, pieces, mode, step_ft):
     return out, y
 
 
-def level_acceleration(oa, y, alt_ft, v0, v1, step):
-    """Level acceleration at max climb thrust: dV/dt = (T - D)/m, TAS as variable."""
+def level_acceleration(oa, y, alt_ft, v0, v1, step, mode="climb"):
+    """Level acceleration at max climb thrust (or deceleration at idle, ``mode="idle"``):
+    dV/dt = (T - D)/m, TAS as variable."""
     def f(v, y):
         m = y[1]
         tas_kt = _kt(np.full_like(m, v))
-        thrust = np.asarray(oa.thrust.climb(tas_kt, alt_ft, 0.0), dtype=float)
+        if mode == "idle":
+            thrust = np.asarray(oa.thrust.descent_idle(tas_kt, alt_ft), dtype=float)
+        else:
+            thrust = np.asarray(oa.thrust.climb(tas_kt, alt_ft, 0.0), dtype=float)
         drag = np.asarray(oa.drag.clean(m, tas_kt, alt_ft, vs=0.0), dtype=float)
         dtdv = m / (thrust - drag)
         ff = np.asarray(oa.fuel.at_thrust(thrust), dtype=float)
         return np.stack([dtdv, -ff * dtdv, v * dtdv])
 
-    n = max(1, math.ceil((v1 - v0) / step - 1e-9))
+    n = max(1, math.ceil(abs(v1 - v0) / step - 1e-9))
     return rk4(f, v0, v1, y, n)
 
 
@@ -303,61 +374,86 @@ def _grid(a, b, extra=()):
     return sorted(pts, reverse=bool(a > b))
 
 
-def climb(oa, step_ft, step_accel):
+def climb(oa, sp, step_ft, step_accel):
     """The climb table for all weights at once (vectorised over weights)."""
-    hx = crossover_ft(oa, CLIMB_CAS_KT, CLIMB_MACH)
-    nw = len(CLIMB_WEIGHTS_KG)
-    y = np.stack([np.zeros(nw), CLIMB_WEIGHTS_KG.copy(), np.zeros(nw)])
-    low = ("cas", CLIMB_CAS_LOW_KT * KT_M_S)
-    cas = ("cas", CLIMB_CAS_KT * KT_M_S)
-    mach = ("mach", CLIMB_MACH)
-    _, y = integrate_levels(oa, y, [(low, _grid(CLIMB_START_FT, ACCEL_ALT_FT))], "climb", step_ft)
-    v0 = float(schedule_tas(low, ACCEL_ALT_FT * FT_M)[0])
-    v1 = float(schedule_tas(cas, ACCEL_ALT_FT * FT_M)[0])
+    hx = crossover_ft(oa, sp.climb_cas_kt, sp.climb_mach)
+    nw = len(sp.climb_weights_kg)
+    y = np.stack([np.zeros(nw), sp.climb_weights_kg.copy(), np.zeros(nw)])
+    low = ("cas", sp.climb_cas_low_kt * KT_M_S)
+    cas = ("cas", sp.climb_cas_kt * KT_M_S)
+    mach = ("mach", sp.climb_mach)
+    _, y = integrate_levels(oa, y, [(low, _grid(sp.climb_start_ft, sp.accel_alt_ft))], "climb",
+                            step_ft)
+    v0 = float(schedule_tas(low, sp.accel_alt_ft * FT_M)[0])
+    v1 = float(schedule_tas(cas, sp.accel_alt_ft * FT_M)[0])
     y_before = y
-    y = level_acceleration(oa, y, ACCEL_ALT_FT, v0, v1, step_accel)
+    y = level_acceleration(oa, y, sp.accel_alt_ft, v0, v1, step_accel)
     accel = {"time_s": y[0] - y_before[0], "fuel_kg": y_before[1] - y[1],
              "distance_m": y[2] - y_before[2]}
     states, _ = integrate_levels(
         oa, y,
-        [(cas, _grid(ACCEL_ALT_FT, hx)), (mach, _grid(hx, float(CLIMB_LEVELS_FT[-1])))],
+        [(cas, _grid(sp.accel_alt_ft, hx)), (mach, _grid(hx, float(sp.climb_levels_ft[-1])))],
         "climb", step_ft,
     )
     rows = []
-    for h in CLIMB_LEVELS_FT:
+    for h in sp.climb_levels_ft:
         branch = mach if h > hx else cas
         s = point(oa, h * FT_M, branch, states[h][1], "climb")
         rows.append((h, states[h], s))
     return rows, hx, accel
 
 
-def descent(oa, step_ft):
-    """The descent table (one mass at top of descent), integrated downwards."""
-    hx = crossover_ft(oa, DESCENT_CAS_KT, DESCENT_MACH)
-    y = np.array([[0.0], [DESCENT_MASS_KG], [0.0]])
-    mach = ("mach", DESCENT_MACH)
-    cas = ("cas", DESCENT_CAS_KT * KT_M_S)
-    states, y_end = integrate_levels(
-        oa, y,
-        [(mach, _grid(DESCENT_TOP_FT, hx, extra=(H_TROP_M / FT_M,))),
-         (cas, _grid(hx, DESCENT_END_FT))],
-        "idle", step_ft,
-    )
+def descent(oa, sp, step_ft, step_accel=STEP_ACCEL_M_S):
+    """The descent table (one mass at top of descent), integrated downwards.
+
+    If the case's CAS above ``decel_alt_ft`` differs from the one below it, the aircraft
+    decelerates level at idle at ``decel_alt_ft``; that level's row is taken at the start
+    of the deceleration (on the upper CAS), so every row lies on the Mach / CAS part.
+    Returns (rows, crossover_ft, deceleration summary or None)."""
+    hx = crossover_ft(oa, sp.descent_cas_kt, sp.descent_mach)
+    y = np.array([[0.0], [sp.descent_mass_kg], [0.0]])
+    mach = ("mach", sp.descent_mach)
+    cas = ("cas", sp.descent_cas_kt * KT_M_S)
+    decel = None
+    if sp.descent_low_cas_kt == sp.descent_cas_kt:
+        states, y_end = integrate_levels(
+            oa, y,
+            [(mach, _grid(sp.descent_top_ft, hx, extra=(H_TROP_M / FT_M,))),
+             (cas, _grid(hx, sp.descent_end_ft))],
+            "idle", step_ft,
+        )
+    else:
+        low = ("cas", sp.descent_low_cas_kt * KT_M_S)
+        states, y = integrate_levels(
+            oa, y,
+            [(mach, _grid(sp.descent_top_ft, hx, extra=(H_TROP_M / FT_M,))),
+             (cas, _grid(hx, sp.decel_alt_ft))],
+            "idle", step_ft,
+        )
+        v0 = float(schedule_tas(cas, sp.decel_alt_ft * FT_M)[0])
+        v1 = float(schedule_tas(low, sp.decel_alt_ft * FT_M)[0])
+        y_before = y
+        y = level_acceleration(oa, y, sp.decel_alt_ft, v0, v1, step_accel, mode="idle")
+        decel = {"time_s": y[0] - y_before[0], "fuel_kg": y_before[1] - y[1],
+                 "distance_m": y[2] - y_before[2]}
+        low_states, y_end = integrate_levels(
+            oa, y, [(low, _grid(sp.decel_alt_ft, sp.descent_end_ft))], "idle", step_ft)
+        states.update({h: v for h, v in low_states.items() if h < sp.decel_alt_ft})
     rows = []
-    for h in DESCENT_LEVELS_FT:
+    for h in sp.descent_levels_ft:
         branch = mach if h > hx else cas
         s = point(oa, h * FT_M, branch, states[h][1], "idle")
         rows.append((h, states[h], y_end, s))
-    return rows, hx
+    return rows, hx, decel
 
 
 # --------------------------------------------------------------------------- tables
-def climb_tables(rows):
+def climb_tables(rows, weights):
     cols = {k: [] for k in ("weight_kg", "altitude_ft", "time_min", "tas_kt", "roc_ft_min",
                             "fuel_kg", "distance_nm")}
     truth = {k: [] for k in ("weight_kg", "altitude_ft", "mass_kg", "cl", "cd", "thrust_n",
                              "drag_n", "mach")}
-    for iw, w in enumerate(CLIMB_WEIGHTS_KG):
+    for iw, w in enumerate(weights):
         for h, y, s in rows:
             cols["weight_kg"].append(w)
             cols["altitude_ft"].append(h)
@@ -435,7 +531,7 @@ def polar_truth(oa):
     # openap's clean polar written out (Drag.clean with wave_drag=True, 2.6.2).
     pol = oa.drag.polar["clean"]
     sweep = math.radians(oa.prop["wing"]["sweep"])
-    tc = oa.prop["wing"]["t/c"]
+    tc = oa.tc
     c = math.cos(sweep)
     mcrit = 0.95 / c - tc / c**2 - 0.1 * cl / c**3 - 0.108
     direct = pol["cd0"] + 20.0 * np.maximum(m - mcrit, 0.0) ** 4 + pol["k"] * cl**2
@@ -473,58 +569,59 @@ def _f(x, nd=6):
     return float(round(float(x), nd))
 
 
-def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
-    """Write every generated file under ``out_dir`` (default: this folder)."""
-    out = Path(out_dir) if out_dir is not None else Path(__file__).resolve().parent
-    say = print if verbose else (lambda *a, **k: None)
-    oa = OpenAP()
-    dvdh_err = check_schedule_derivative()
+def _kcas_mach_key(cas_kt, mach):
+    return f"{cas_kt:g}kcas_m{round(mach * 100):03d}"
 
-    jt9d, _ = jt9d_table(oa)
-    write_parquet(out / "jt9d-7a" / "thrust.parquet", jt9d)
-    say(f"jt9d-7a/thrust.parquet: {len(jt9d['mach'])} rows, "
-        f"{min(jt9d['thrust_lbf']):.0f}..{max(jt9d['thrust_lbf']):.0f} lbf")
 
-    rows, hx_c, accel = climb(oa, STEP_FT, STEP_ACCEL_M_S)
-    rows2, _, _ = climb(oa, STEP_FT / 2, STEP_ACCEL_M_S / 2)
-    cl_tab, cl_truth = climb_tables(rows)
-    cl_tab2, _ = climb_tables(rows2)
+def generate_case(sp: Spec, out: Path, say) -> dict:
+    """Write one case's tables and truth under ``out / sp.folder``; return its checks."""
+    oa = OpenAP(sp)
+    dvdh_err = check_schedule_derivative(sp)
+    base = out / sp.folder
+
+    rows, hx_c, accel = climb(oa, sp, STEP_FT, STEP_ACCEL_M_S)
+    rows2, _, _ = climb(oa, sp, STEP_FT / 2, STEP_ACCEL_M_S / 2)
+    cl_tab, cl_truth = climb_tables(rows, sp.climb_weights_kg)
+    cl_tab2, _ = climb_tables(rows2, sp.climb_weights_kg)
     d_climb = {k: float(np.max(np.abs(np.subtract(cl_tab[k], cl_tab2[k]))))
                for k in ("time_min", "roc_ft_min", "fuel_kg", "distance_nm")}
     if d_climb["time_min"] > 0.01:
-        raise RuntimeError(f"climb not converged: {d_climb}")
-    write_parquet(out / "b737-400" / "climb.parquet", cl_tab)
-    write_parquet(out / "b737-400" / "truth" / "climb_weight.parquet", cl_truth)
+        raise RuntimeError(f"{sp.folder}: climb not converged: {d_climb}")
+    write_parquet(base / "climb.parquet", cl_tab)
+    write_parquet(base / "truth" / "climb_weight.parquet", cl_truth)
 
-    drows, hx_d = descent(oa, STEP_FT)
-    drows2, _ = descent(oa, STEP_FT / 2)
+    drows, hx_d, decel = descent(oa, sp, STEP_FT)
+    drows2, _, _ = descent(oa, sp, STEP_FT / 2, STEP_ACCEL_M_S / 2)
     de_tab, de_truth = descent_tables(drows)
     de_tab2, _ = descent_tables(drows2)
     d_desc = {k: float(np.max(np.abs(np.subtract(de_tab[k], de_tab2[k]))))
               for k in ("time_min", "rod_ft_min", "weight_kg")}
     if d_desc["time_min"] > 0.01:
-        raise RuntimeError(f"descent not converged: {d_desc}")
-    write_parquet(out / "b737-400" / "descent.parquet", de_tab)
-    write_parquet(out / "b737-400" / "truth" / "descent_truth.parquet", de_truth)
+        raise RuntimeError(f"{sp.folder}: descent not converged: {d_desc}")
+    write_parquet(base / "descent.parquet", de_tab)
+    write_parquet(base / "truth" / "descent_truth.parquet", de_truth)
 
-    write_parquet(out / "b737-400" / "truth" / "thrust.parquet", thrust_truth(oa))
+    write_parquet(base / "truth" / "thrust.parquet", thrust_truth(oa))
     polar, polar_diff = polar_truth(oa)
-    write_parquet(out / "b737-400" / "truth" / "drag_polar.parquet", polar)
+    write_parquet(base / "truth" / "drag_polar.parquet", polar)
 
     # Steps of the rate of climb: at the crossover (CAS -> Mach branch, same
     # thrust segment) and at 30,000 ft (openap's climb-thrust segment 2 -> 3).
+    cas = ("cas", sp.climb_cas_kt * KT_M_S)
+    mach = ("mach", sp.climb_mach)
     hx_m = hx_c * FT_M
     y30 = next(y for h, y, _ in rows if h == 30000.0)
     m30 = y30[1]
-    s_seg2 = point(oa, 30000 * FT_M, ("mach", CLIMB_MACH), m30, "climb")
-    s_seg3 = point(oa, 30000 * FT_M + 1e-4, ("mach", CLIMB_MACH), m30, "climb")
-    # mass at the crossover: re-integrate 29,000 ft -> crossover
-    y29 = next(y for h, y, _ in rows if h == 29000.0)
-    cas = ("cas", CLIMB_CAS_KT * KT_M_S)
-    yx = rk4(climb_rhs(oa, cas, "climb", 29000 * FT_M, hx_m), 29000 * FT_M, hx_m, y29,
-             math.ceil((hx_c - 29000) / STEP_FT))
+    b30 = mach if 30000.0 > hx_c else cas
+    s_seg2 = point(oa, 30000 * FT_M, b30, m30, "climb")
+    s_seg3 = point(oa, 30000 * FT_M + 1e-4, b30, m30, "climb")
+    # mass at the crossover: re-integrate from the level below it to the crossover
+    h_below = math.floor(hx_c / 1000.0) * 1000.0
+    y_below = next(y for h, y, _ in rows if h == h_below)
+    yx = rk4(climb_rhs(oa, cas, "climb", h_below * FT_M, hx_m), h_below * FT_M, hx_m, y_below,
+             math.ceil((hx_c - h_below) / STEP_FT))
     s_cas = point(oa, hx_m, cas, yx[1], "climb")
-    s_mach = point(oa, hx_m, ("mach", CLIMB_MACH), yx[1], "climb")
+    s_mach = point(oa, hx_m, mach, yx[1], "climb")
 
     def pct(a, b):
         r = 100.0 * (np.asarray(a) / np.asarray(b) - 1.0)
@@ -533,6 +630,14 @@ def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
     def dfpm(a, b):
         r = (np.asarray(a) - np.asarray(b)) / FT_M * 60.0
         return [_f(r.min(), 1), _f(r.max(), 1)]
+
+    def spans(d):
+        return {
+            "time_min": [_f(d["time_s"].min() / 60, 4), _f(d["time_s"].max() / 60, 4)],
+            "fuel_kg": [_f(d["fuel_kg"].min(), 2), _f(d["fuel_kg"].max(), 2)],
+            "distance_nm": [_f(d["distance_m"].min() / NM_M, 3),
+                            _f(d["distance_m"].max() / NM_M, 3)],
+        }
 
     checks = {
         "convergence": {
@@ -543,7 +648,11 @@ def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
             "dvdh_analytic_vs_central_difference_max_rel": float(f"{dvdh_err:.3g}"),
             "drag_polar_direct_vs_openap_max_abs": float(f"{polar_diff:.3g}"),
         },
-        "crossover_ft": {"climb_280kcas_m074": _f(hx_c, 2), "descent_m074_250kcas": _f(hx_d, 2)},
+        "crossover_ft": {
+            f"climb_{_kcas_mach_key(sp.climb_cas_kt, sp.climb_mach)}": _f(hx_c, 2),
+            f"descent_m{round(sp.descent_mach * 100):03d}_{sp.descent_cas_kt:g}kcas":
+                _f(hx_d, 2),
+        },
         "roc_step_at_crossover": {
             "roc_cas_branch_ft_min": [_f(s_cas["roc"].min() / FT_M * 60, 1),
                                       _f(s_cas["roc"].max() / FT_M * 60, 1)],
@@ -557,26 +666,30 @@ def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
             "roc_seg3_minus_seg2_ft_min": dfpm(s_seg3["roc"], s_seg2["roc"]),
             "roc_seg3_over_seg2_percent": pct(s_seg3["roc"], s_seg2["roc"]),
         },
-        "level_acceleration_10000ft": {
-            "time_min": [_f(accel["time_s"].min() / 60, 4), _f(accel["time_s"].max() / 60, 4)],
-            "fuel_kg": [_f(accel["fuel_kg"].min(), 2), _f(accel["fuel_kg"].max(), 2)],
-            "distance_nm": [_f(accel["distance_m"].min() / NM_M, 3),
-                            _f(accel["distance_m"].max() / NM_M, 3)],
-        },
+        f"level_acceleration_{sp.accel_alt_ft:.0f}ft": spans(accel),
     }
-    write_yaml(out / "b737-400" / "truth" / "checks.yaml", checks,
+    if decel is not None:
+        checks[f"descent_level_deceleration_{sp.decel_alt_ft:.0f}ft"] = spans(decel)
+    write_yaml(base / "truth" / "checks.yaml", checks,
                "# Written by datasets/generate.py: convergence and model-step measurements.\n")
 
     eng = oa.prop["engine"]
+    descent_schedule = {"top_ft": sp.descent_top_ft, "end_ft": sp.descent_end_ft,
+                        "mach": sp.descent_mach, "cas_kt": sp.descent_cas_kt}
+    if decel is not None:
+        descent_schedule.update({"level_deceleration_ft": sp.decel_alt_ft,
+                                 "cas_low_kt": sp.descent_low_cas_kt})
+    descent_schedule.update({"crossover_ft": _f(hx_d, 2), "mass_at_top_kg": sp.descent_mass_kg,
+                             "thrust": "openap Thrust.descent_idle", "fuel_burn": True})
     aircraft = {
-        "name": "Boeing 737-400 (OpenAP B734)",
+        "name": sp.name,
         "openap_version": OPENAP_VERSION,
-        "openap_typecode": AC,
+        "openap_typecode": sp.ac,
         "wing_area_m2": oa.wing_area,
         "wing_span_m": float(oa.prop["wing"]["span"]),
         "sweep_deg": float(oa.prop["wing"]["sweep"]),
-        "thickness_to_chord": float(oa.prop["wing"]["t/c"]),
-        "engine": ENGINE,
+        "thickness_to_chord": float(oa.tc),
+        "engine": sp.engine,
         "n_engines": oa.n_eng,
         "engine_mount": eng["mount"],
         "engine_max_thrust_n": float(oa.thrust.eng_max_thrust),
@@ -590,34 +703,63 @@ def main(out_dir: Path | str | None = None, verbose: bool = True) -> dict:
                              "k": float(oa.drag.polar["clean"]["k"]),
                              "wave_drag": True, "kappa": 0.95},
         "thrust_grid_roc_ft_min": TRUTH_GRID_ROC_FT_MIN,
-        "climb_schedule": {"start_ft": CLIMB_START_FT, "cas_low_kt": CLIMB_CAS_LOW_KT,
-                           "level_acceleration_ft": ACCEL_ALT_FT, "cas_kt": CLIMB_CAS_KT,
-                           "mach": CLIMB_MACH, "crossover_ft": _f(hx_c, 2)},
-        "descent_schedule": {"top_ft": DESCENT_TOP_FT, "end_ft": DESCENT_END_FT,
-                             "mach": DESCENT_MACH, "cas_kt": DESCENT_CAS_KT,
-                             "crossover_ft": _f(hx_d, 2), "mass_at_top_kg": DESCENT_MASS_KG,
-                             "thrust": "openap Thrust.descent_idle", "fuel_burn": True},
+        "climb_schedule": {"start_ft": sp.climb_start_ft, "cas_low_kt": sp.climb_cas_low_kt,
+                           "level_acceleration_ft": sp.accel_alt_ft, "cas_kt": sp.climb_cas_kt,
+                           "mach": sp.climb_mach, "crossover_ft": _f(hx_c, 2)},
+        "descent_schedule": descent_schedule,
         "atmosphere": "ISA (openap.aero), no wind",
     }
-    write_yaml(out / "b737-400" / "truth" / "aircraft.yaml", aircraft,
-               "# Written by datasets/generate.py from openap's B734 data (see README.md).\n")
+    header = f"# Written by datasets/generate.py from openap's {sp.ac} data (see README.md).\n"
+    if oa.tc_default:
+        header += ("# openap has no t/c for this type: thickness_to_chord is the 0.12 that its\n"
+                   "# Drag.clean assumes then (Obert 2009).\n")
+    write_yaml(base / "truth" / "aircraft.yaml", aircraft, header)
 
-    t36 = {w: cl_tab["time_min"][i] for i, w in enumerate(cl_tab["weight_kg"])
-           if cl_tab["altitude_ft"][i] == 36000.0}
-    say(f"climb: {len(cl_tab['time_min'])} rows; t(36,000 ft) = {t36[37500.0]:.3f} min at "
-        f"37,500 kg, {t36[62500.0]:.3f} min at 62,500 kg; roc "
+    top = float(sp.climb_levels_ft[-1])
+    w_lo, w_hi = float(sp.climb_weights_kg[0]), float(sp.climb_weights_kg[-1])
+    t_top = {w: cl_tab["time_min"][i] for i, w in enumerate(cl_tab["weight_kg"])
+             if cl_tab["altitude_ft"][i] == top}
+    say(f"{sp.folder} climb: {len(cl_tab['time_min'])} rows; t({top:,.0f} ft) = "
+        f"{t_top[w_lo]:.3f} min at {w_lo:,.0f} kg, {t_top[w_hi]:.3f} min at {w_hi:,.0f} kg; roc "
         f"{min(cl_tab['roc_ft_min']):.1f}..{max(cl_tab['roc_ft_min']):.1f} ft/min")
-    say(f"descent: {len(de_tab['time_min'])} rows; t(37,000 ft) = {max(de_tab['time_min']):.3f} "
-        f"min, t(10,000 ft) = {min(de_tab['time_min']):.3f} min; rod "
-        f"{min(de_tab['rod_ft_min']):.1f}..{max(de_tab['rod_ft_min']):.1f} ft/min")
+    say(f"{sp.folder} descent: {len(de_tab['time_min'])} rows; t({sp.descent_top_ft:,.0f} ft) = "
+        f"{max(de_tab['time_min']):.3f} min, t(10,000 ft) = {min(de_tab['time_min']):.3f} min; "
+        f"rod {min(de_tab['rod_ft_min']):.1f}..{max(de_tab['rod_ft_min']):.1f} ft/min")
     say("convergence (step vs step/2): climb", d_climb, "descent", d_desc)
     say(yaml.safe_dump(checks, sort_keys=False))
-    if not 25.0 <= t36[62500.0] <= 45.0:
-        raise RuntimeError(f"time to 36,000 ft at 62,500 kg is {t36[62500.0]:.2f} min")
+    lo, hi = sp.t_top_heaviest_min
+    if not lo <= t_top[w_hi] <= hi:
+        raise RuntimeError(f"{sp.folder}: time to {top:,.0f} ft at {w_hi:,.0f} kg is "
+                           f"{t_top[w_hi]:.2f} min")
     return checks
+
+
+def main(out_dir: Path | str | None = None, verbose: bool = True,
+         cases: list[str] | tuple[str, ...] | None = None) -> dict:
+    """Write every generated file under ``out_dir`` (default: this folder).
+
+    ``cases``: the case folders to generate (default: all of ``CASES``). The shared
+    JT9D-7A reference-engine table is always written. Returns {case: checks}."""
+    out = Path(out_dir) if out_dir is not None else Path(__file__).resolve().parent
+    say = print if verbose else (lambda *a, **k: None)
+    names = list(CASES) if cases is None else list(cases)
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise SystemExit(f"unknown case(s) {unknown}; known: {', '.join(CASES)}")
+
+    oa = OpenAP()
+    jt9d, _ = jt9d_table(oa)
+    write_parquet(out / "jt9d-7a" / "thrust.parquet", jt9d)
+    say(f"jt9d-7a/thrust.parquet: {len(jt9d['mach'])} rows, "
+        f"{min(jt9d['thrust_lbf']):.0f}..{max(jt9d['thrust_lbf']):.0f} lbf")
+
+    return {n: generate_case(CASES[n], out, say) for n in names}
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="output folder (default: datasets/)")
-    main(ap.parse_args().out)
+    ap.add_argument("--case", action="append", choices=list(CASES), default=None,
+                    help="generate only this case (repeatable; default: every case)")
+    args = ap.parse_args()
+    main(args.out, cases=args.case)

@@ -51,7 +51,7 @@ def test_generator_reproduces_committed_files(tmp_path):
     spec = importlib.util.spec_from_file_location("datasets_generate", DATASETS / "generate.py")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    gen.main(tmp_path, verbose=False)
+    gen.main(tmp_path, verbose=False, cases=["b737-400"])
     for rel in PARQUETS:
         new = pq.read_table(tmp_path / rel)
         old = pq.read_table(DATASETS / rel)

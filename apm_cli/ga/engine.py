@@ -45,7 +45,9 @@ Improved variant (still a GA)
     ``lattice_gap`` in the result reports the paper lattice's own limit.
 
 Determinism: run r draws only from ``SeedSequence(seed).spawn(runs)[r]``, so
-results do not depend on how runs are spread over worker processes.
+results do not depend on how runs are spread over worker processes, nor on the
+executor (in-process, a local process pool, or Dask tasks; see
+:mod:`apm_cli.ga.executors`).
 """
 
 from __future__ import annotations
@@ -55,13 +57,13 @@ import multiprocessing
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from apm_cli.errors import FitError
+from apm_cli.errors import ApmError, FitError
+from apm_cli.ga import executors
 from apm_cli.ga import operators as op
 from apm_cli.ga.objective import certificate, check_bounds, lattice_limit, quadratic_form
 from apm_cli.ga.settings import GASettings
@@ -289,7 +291,11 @@ def _check_fitness(f, pop):
 
 
 def _run_job(args):
-    """Module-level worker entry point (picklable)."""
+    """Module-level entry point of one run in a worker process or Dask task (picklable).
+
+    ``args`` is ``(objective, lower, upper, settings, seed, run)``: the seed is
+    the run's own ``SeedSequence`` child, so the run needs nothing else.
+    """
     objective, lower, upper, settings, seed, run = args
     return run, _run(objective, lower, upper, settings, seed, run)
 
@@ -303,19 +309,20 @@ def _best_of_runs(objective, lower, upper, s: GASettings, progress: Progress | N
     seeds = np.random.SeedSequence(s.seed).spawn(s.runs)
     workers = min(s.workers if s.workers is not None else (os.cpu_count() or 1), s.runs)
     results: dict[int, tuple] = {}
-    if workers <= 1:
+    if s.executor == "local" and workers <= 1:
         for r in range(s.runs):
             results[r] = _run(objective, lower, upper, s, seeds[r], r, progress)
             if progress is not None:
                 progress(r, results[r][3], results[r][1], True)
     else:
         jobs = [(objective, lower, upper, s, seeds[r], r) for r in range(s.runs)]
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
-            for future in as_completed([pool.submit(_run_job, job) for job in jobs]):
-                r, out = future.result()
-                results[r] = out
-                if progress is not None:
-                    progress(r, out[3], out[1], True)
+        results = executors.run_jobs(_run_job, jobs, s, _mp_context(), progress)
+    missing = [r for r in range(s.runs) if r not in results]
+    if missing:  # never a best-of over the runs that happened to come back
+        raise ApmError(
+            f"executor {s.executor}: {len(missing)} of {s.runs} GA runs lost "
+            f"(runs {missing[:10]}); no best-of is taken over the rest"
+        )
     run_mse = [results[r][1] for r in range(s.runs)]
     best_run = int(np.argmin(run_mse))  # first minimum: ties go to the lowest run index
     coef, mse, history, _ = results[best_run]
@@ -332,8 +339,9 @@ def minimize(objective, lower, upper, settings: GASettings,
     """Minimise a vectorised objective ``f(C (pop, n)) -> (pop,)`` with the GA.
 
     ``objective`` must be picklable (a module-level function or object) when
-    ``settings.workers`` allows several processes.  The certificate fields of
-    the result are None.
+    ``settings.workers`` allows several processes or ``settings.executor`` is
+    ``"dask"`` (it is then sent to the workers with each run).  The
+    certificate fields of the result are None.
     """
     if settings.solver != "ga":
         raise FitError(f"solver {settings.solver!r} needs a linear model; use fit_linear")

@@ -15,6 +15,7 @@ from apm_cli.errors import ConfigError, InputError
 VARIANTS = ("paper", "improved")
 SOLVERS = ("ga", "lsq")
 CROSSOVERS = ("two-point", "uniform")
+EXECUTORS = ("local", "dask")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,13 @@ class GASettings:
     elites              best individuals copied unchanged to the next generation
     seed                root of ``numpy.random.SeedSequence``; run r uses child r
     workers             processes; ``None`` -> ``os.cpu_count()``, 1 -> in-process
+                        (with ``executor: dask`` and no ``scheduler``: the
+                        size of the local Dask cluster)
+    executor            ``"local"`` (in-process or a local process pool) or
+                        ``"dask"`` (one Dask task per run, see
+                        :mod:`apm_cli.ga.executors`); results are identical
+    scheduler           Dask scheduler address (``"tcp://host:8786"``);
+                        ``None`` with ``executor: dask`` -> a local cluster
     crossover           ``"two-point"`` (paper) or ``"uniform"`` (per word)
     refresh             improved: generations between re-encodings
     learn_fraction      improved: fraction of the population (the best ones)
@@ -71,6 +79,8 @@ class GASettings:
     learn_rate: float = 0.6
     min_scale: float = 1e-13
     stall_generations: int = 0
+    executor: str = "local"
+    scheduler: str | None = None
 
     @classmethod
     def from_mapping(cls, mapping: Any, where: str) -> GASettings:
@@ -155,12 +165,22 @@ def _is_real(value: Any) -> bool:
 
 def _check(key: str, value: Any) -> str | None:
     """The problem with one value, or None."""
-    choices = {"variant": VARIANTS, "solver": SOLVERS, "crossover": CROSSOVERS}
+    choices = {
+        "variant": VARIANTS, "solver": SOLVERS, "crossover": CROSSOVERS, "executor": EXECUTORS,
+    }
     if key in choices:
         if not isinstance(value, str):
             return "must be a string"
         if value not in choices[key]:
             return f"must be one of {', '.join(choices[key])}"
+        return None
+    if key == "scheduler":
+        if value is None:
+            return None
+        if not isinstance(value, str) or not value.strip():
+            return "must be a Dask scheduler address such as 'tcp://host:8786', or null"
+        if any(c.isspace() for c in value):
+            return "must be a Dask scheduler address (no spaces), such as 'tcp://host:8786'"
         return None
     minimum = {
         "population": 2,
@@ -207,4 +227,6 @@ def _cross_checks(s: GASettings) -> list[tuple[str, str]]:
         problems.append(("elites", f"must be < population ({s.population})"))
     if s.tournament_size > s.population:
         problems.append(("tournament_size", f"must be <= population ({s.population})"))
+    if s.scheduler is not None and s.executor != "dask":
+        problems.append(("scheduler", f"needs executor dask (executor is {s.executor!r})"))
     return problems

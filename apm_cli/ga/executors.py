@@ -1,0 +1,239 @@
+"""Where the independent runs of a best-of-N GA fit execute.
+
+``executor: local`` (the default)
+    ``workers == 1``: every run in this process, one after the other;
+    otherwise a local process pool (forkserver or spawn) of
+    ``min(workers, runs)`` processes.
+``executor: dask``
+    One Dask task per run, carrying only what the run needs: its seed (child r
+    of ``SeedSequence(seed)``), the settings, the bounds and the objective
+    (for a linear fit the :class:`~apm_cli.ga.objective.QuadraticObjective`,
+    a few ``n_coef x n_coef`` arrays; the data never travel).  Tasks are
+    submitted with ``pure=False`` and ``retries=RETRIES``; when a worker dies
+    mid-run, the scheduler re-runs its task elsewhere (a nanny restarts the
+    worker) and, as a run is a pure function of its seed, the result is the
+    same.  A run that cannot be completed (its workers died too often, the
+    scheduler went away) fails the fit with an :class:`~apm_cli.errors.ApmError`
+    that says how many runs were lost: a best-of over the runs that happen to
+    be back would silently depend on the cluster's health.
+
+    ``scheduler`` names an existing cluster (``"tcp://host:8786"``; its workers
+    need the same version of ``apm-cli`` installed).  Without one, a
+    ``LocalCluster`` of ``workers`` (default: ``os.cpu_count()``) processes
+    with one thread each is started for the fit and closed after it.  Wrap
+    several fits in :func:`session` to share one client (and one local
+    cluster) between them, as :mod:`apm_cli.fleet` does.
+
+Each executor returns ``{run: (coef, mse, history, generations_run)}``; the
+caller checks that every run is there and picks the best exactly as for the
+in-process loop, so the executor never changes the result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from apm_cli.errors import ApmError, InputError
+from apm_cli.ga.settings import GASettings
+
+# Re-runs of a task whose run raised an unexpected exception (a worker's
+# death is handled by the scheduler, up to ``distributed.scheduler.allowed-failures``).
+RETRIES = 3
+# Seconds to wait for an existing scheduler to answer and to have a worker.
+CONNECT_TIMEOUT_S = 30
+# Unset for the workers of our LocalCluster (see _connect; README for external clusters).
+TRIM_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+
+Job = tuple  # (objective, lower, upper, settings, seed, run)
+RunFn = Callable[[Job], tuple[int, tuple]]
+Progress = Callable[[int, int, float, bool], None]
+
+_sessions: list[tuple[str | None, Any]] = []  # (scheduler or None, distributed.Client)
+
+
+def run_jobs(run_fn: RunFn, jobs: Sequence[Job], s: GASettings, mp_context,
+             progress: Progress | None = None) -> dict[int, tuple]:
+    """Run ``run_fn(job)`` for every job on the executor of ``s``; results by run index.
+
+    ``run_fn`` must be a module-level function returning ``(run, result)`` with
+    ``result = (coef, mse, history, generations_run)``.
+    """
+    if s.executor == "dask":
+        client = _active_client(s.scheduler)
+        if client is not None:
+            return _run_dask(client, run_fn, jobs, progress)
+        with session(s) as client:
+            return _run_dask(client, run_fn, jobs, progress)
+    return _run_pool(run_fn, jobs, s, mp_context, progress)
+
+
+def _run_pool(run_fn, jobs, s, mp_context, progress):
+    workers = min(s.workers if s.workers is not None else (os.cpu_count() or 1), len(jobs))
+    results: dict[int, tuple] = {}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp_context) as pool:
+        futures = [pool.submit(run_fn, job) for job in jobs]
+        try:
+            for future in as_completed(futures):
+                r, out = future.result()
+                results[r] = out
+                if progress is not None:
+                    progress(r, out[3], out[1], True)
+        except BrokenProcessPool:
+            raise ApmError(
+                f"executor local: {len(jobs) - len(results)} of {len(jobs)} GA runs lost: a "
+                f"worker process died (out of memory?); rerun with fewer workers"
+            ) from None
+    return results
+
+
+# --- Dask ----------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def session(settings: GASettings | None = None, *, scheduler: str | None = None,
+            workers: int | None = None) -> Iterator[Any]:
+    """One Dask client shared by every fit inside the ``with`` block.
+
+    With ``settings`` the executor, scheduler and workers are taken from them,
+    and the block is a no-op (yields None) for ``executor: local``.  Without,
+    ``scheduler`` and ``workers`` are used as given.  Fits whose
+    ``settings.scheduler`` equals the session's use its client; on leaving,
+    the client (and the local cluster it started, if any) is closed.
+    """
+    if settings is not None:
+        if settings.executor != "dask":
+            yield None
+            return
+        scheduler, workers = settings.scheduler, settings.workers
+    client, cluster = _connect(scheduler, workers)
+    _sessions.append((scheduler, client))
+    try:
+        yield client
+    finally:
+        _sessions.remove((scheduler, client))
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _active_client(scheduler: str | None):
+    for key, client in reversed(_sessions):
+        if key == scheduler:
+            return client
+    return None
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise InputError(
+            "executor dask needs the dask extra: pip install 'apm-cli[dask]' "
+            "(dask[distributed]>=2024.1), or use executor local"
+        ) from None
+    return distributed
+
+
+def _connect(scheduler: str | None, workers: int | None):
+    """A client of ``scheduler``, or of a new local cluster; returns (client, cluster)."""
+    distributed = _import_distributed()
+    if scheduler is None:
+        import dask
+
+        n_workers = workers if workers is not None else (os.cpu_count() or 1)
+        # Dask's default MALLOC_TRIM_THRESHOLD_ for worker processes switches off
+        # glibc's adaptive mmap threshold: every population-sized temporary is then
+        # mmapped and unmapped, and a paper-profile generation runs ~3x slower.
+        with dask.config.set({TRIM_KEY: None}):
+            cluster = distributed.LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=True,
+                dashboard_address=":0",
+            )
+        try:
+            return distributed.Client(cluster), cluster
+        except BaseException:
+            cluster.close()
+            raise
+    try:
+        client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ApmError(
+            f"executor dask: cannot reach the Dask scheduler at {scheduler!r} ({exc}); start "
+            f"one with `dask scheduler` and `dask worker {scheduler}`, or leave scheduler "
+            f"unset for a local cluster"
+        ) from None
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError):
+        client.close()
+        raise ApmError(
+            f"executor dask: the Dask scheduler at {scheduler!r} has no workers after "
+            f"{CONNECT_TIMEOUT_S} s; start some with `dask worker {scheduler}`"
+        ) from None
+    return client, None
+
+
+class _TaskError:
+    """An ApmError raised inside a task, returned as a value so that Dask does
+    not retry a run that would fail again the same way."""
+
+    def __init__(self, exc: ApmError):
+        self.exc = exc
+
+
+def _task(run_fn: RunFn, job: Job):
+    """The Dask task of one run (module-level, so workers import it by name)."""
+    try:
+        return run_fn(job)
+    except ApmError as exc:
+        return _TaskError(exc)
+
+
+def _run_dask(client, run_fn, jobs, progress):
+    distributed = _import_distributed()
+    tag = uuid.uuid4().hex[:12]
+    futures = {
+        client.submit(_task, run_fn, job, key=f"apm-ga-run-{job[-1]:03d}-{tag}",
+                      retries=RETRIES, pure=False): job[-1]
+        for job in jobs
+    }
+    results: dict[int, tuple] = {}
+    lost: dict[int, BaseException | str] = {}
+    try:
+        for future in distributed.as_completed(list(futures)):
+            r = futures[future]
+            if future.status != "finished":
+                try:
+                    future.result()
+                    lost[r] = f"task {future.status}"
+                except BaseException as exc:  # KilledWorker, CancelledError, the run's own error
+                    lost[r] = exc
+                continue
+            value = future.result()
+            if isinstance(value, _TaskError):
+                raise value.exc
+            run, out = value
+            results[run] = out
+            if progress is not None:
+                progress(run, out[3], out[1], True)
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+    for r in futures.values():
+        if r not in results and r not in lost:
+            lost[r] = "no result came back"
+    if lost:
+        first = min(lost)
+        why = lost[first]
+        why = why if isinstance(why, str) else f"{type(why).__name__}: {why}"
+        raise ApmError(
+            f"executor dask: {len(lost)} of {len(jobs)} GA runs lost (run {first}: {why}); "
+            f"no best-of is taken over the rest. Check the Dask workers' logs and memory, "
+            f"or rerun with executor local"
+        )
+    return results

@@ -1,0 +1,137 @@
+"""The ``report`` stage: Table 2, section 6's error analysis, figures, report.html.
+
+``build`` reads the artefacts of the improved pipeline (``OUT``) and, if it
+exists, of the paper-method pipeline (``OUT/paper``) and writes ``OUT/report/``:
+
+- ``table2.json`` / ``table2.md``: every row of the paper's Table 2, computed as
+  section 6 defines it, with the paper's MSE and the ratio ours/paper; where
+  the truth behind the tables is known, the same outputs against the truth;
+- ``errors.md``: min/max percent error, MAPE, mean error and MSE of the times
+  to climb and to descend (all, below and above the crossover) for both
+  methods and the baseline polars, with the paper's published figures;
+- ``figures/*.png`` and ``report.html`` (self-contained: inline CSS, images
+  as data URIs).
+
+Two caches live next to them, each keyed by a sha256 of everything it depends
+on (artefacts, tables, case, GA settings, package sources): ``baselines.json``
+(the baseline polars' predictions: each refits the descent throttle, the
+slow part) and ``figures/.manifest.json`` (figures reused when nothing they
+draw has changed). Everything is written atomically. Nothing here imports
+typer; rich only inside ``print_table2``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import artefacts as art
+from . import analysis, figures, html
+from . import table2 as t2
+from ._io import Run, remove_stale, write_text
+from .table2 import ROW_NAMES, check_table2, default_table2_path, load_paper_table
+
+__all__ = ["build", "check_table2", "print_table2", "ROW_NAMES", "default_table2_path"]
+
+
+def _runs(case, out: Path) -> tuple[Run, Run | None]:
+    improved = Run(out, "improved", f"--config {case.path} --out {out}")
+    paper_dir = out / "paper"
+    paper = (Run(paper_dir, "paper", f"--config {case.path} --method paper --out {paper_dir}")
+             if paper_dir.is_dir() else None)
+    return improved, paper
+
+
+def build(case, out: Path, table2_path: Path | None = None) -> dict:
+    """Write ``out/report/`` from the artefacts in ``out`` (and ``out/paper``).
+
+    Parameters
+    ----------
+    case : Case
+        The loaded case (its method is ignored: ``out`` holds the improved
+        pipeline, ``out/paper`` the paper method).
+    out : Path
+        The build folder of the case.
+    table2_path : Path, optional
+        The paper's Table 2 YAML [default: ``datasets/paper/table2.yaml``].
+
+    Returns
+    -------
+    dict
+        ``{"table2": {...}, "html": Path, "figures": [Path, ...], "errors_md": Path}``.
+
+    Raises
+    ------
+    InputError
+        If an artefact is missing or damaged (naming the stage to run), or the
+        Table 2 file is missing or invalid.
+    """
+    out = Path(out)
+    paper = load_paper_table(table2_path or default_table2_path())
+    improved, paper_run = _runs(case, out)
+    runs = [improved] + ([paper_run] if paper_run else [])
+    report_dir = out / "report"
+    fig_dir = report_dir / "figures"
+
+    # Table 2 first: it reads every artefact, so a missing one fails before any write.
+    table2 = {
+        "case": case.case,
+        "out": str(out),
+        "paper_out": str(paper_run.out) if paper_run else None,
+        "paper_table": str(paper["path"]),
+        "factors": dict(case.table2_factors),
+        "rows": t2.model_rows(improved, paper),
+        "truth_rows": t2.truth_rows(improved, paper, case.engines.count),
+    }
+    if paper_run is not None:
+        table2["paper_method_rows"] = t2.model_rows(paper_run, paper)
+        table2["paper_method_truth_rows"] = t2.truth_rows(paper_run, paper, case.engines.count)
+    crossover = {
+        "climb": improved.json("climb_errors.json")["errors"]["time"]["crossover_ft"],
+        "descent": improved.json("descent_errors.json")["errors"]["time"]["crossover_ft"],
+    }
+
+    base = analysis.baselines(case, runs, report_dir)
+    time_rows = analysis.error_table(runs, base, paper)
+    rate_rows = analysis.rate_table(runs, paper)
+
+    rendered = figures.render_all(improved, paper_run, fig_dir)
+    remove_stale(fig_dir, {spec.name for spec, _ in rendered})
+
+    art.write_json(report_dir / "table2.json", table2)
+    write_text(report_dir / "table2.md", t2.markdown(table2))
+    errors_md = write_text(report_dir / "errors.md",
+                           analysis.markdown(case, time_rows, rate_rows, crossover))
+    page = html.page(case, table2, time_rows, rate_rows, rendered, crossover)
+    html_path = write_text(report_dir / "report.html", page)
+    return {"table2": table2, "html": html_path, "errors_md": errors_md,
+            "figures": [fig_dir / spec.name for spec, _ in rendered]}
+
+
+def print_table2(console, table2: dict) -> None:
+    """Table 2 (every row set) as compact rich tables on ``console``.
+
+    The intervals are left to table2.md and report.html so that a row fits on
+    an 80-column terminal.
+    """
+    from rich import box
+    from rich.table import Table
+
+    keep = ("Row", "MSE (ours)", "Unit", "N", "MSE (paper)", "Ratio ours/paper", "Allowed",
+            "Within")
+    short = {"MSE (ours)": "MSE", "MSE (paper)": "paper", "Ratio ours/paper": "ratio",
+             "Allowed": "allowed", "Within": "ok"}
+    index = [t2.COLUMNS.index(c) for c in keep]
+    factors = table2.get("factors", {})
+    for key, title in t2.SETS:
+        rows = table2.get(key)
+        if not rows:
+            continue
+        t = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
+                  padding=(0, 1, 0, 0))
+        for c in keep:
+            t.add_column(short.get(c, c), justify="left" if c in ("Row", "Unit") else "right",
+                         no_wrap=True)
+        for cells in t2.table_cells(rows, factors):
+            style = "red" if cells[-1] == "NO" else None
+            t.add_row(*(cells[i] for i in index), style=style)
+        console.print(t)

@@ -1,0 +1,86 @@
+"""report.html: one self-contained page (inline CSS, PNGs as data URIs, no URL)."""
+
+from __future__ import annotations
+
+import base64
+from html import escape
+
+from . import analysis
+from . import table2 as t2
+
+CSS = """
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 2em auto;
+       max-width: 1100px; color: #222; line-height: 1.4; padding: 0 1em; }
+h1 { font-size: 1.6em; } h2 { margin-top: 2em; border-bottom: 1px solid #ccc; }
+h3 { font-size: 1.1em; margin-top: 1.5em; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em 0; }
+th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
+th { background: #f0f0f0; } td.l, th.l { text-align: left; }
+tr.fail td { background: #fde2e2; } tr.ref td { color: #555; font-style: italic; }
+figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { font-size: 0.9em; color: #444; }
+ul.notes { font-size: 0.9em; color: #444; }
+"""
+
+_LEFT = {"Row", "Unit", "Interval (ours)", "Phase", "Source", "Polar", "Band", "Note"}
+
+
+def _table(header, cells, row_classes=None) -> str:
+    head = "".join(f'<th class="{"l" if h in _LEFT else ""}">{escape(h)}</th>' for h in header)
+    body = []
+    for i, row in enumerate(cells):
+        cls = (row_classes or [""] * len(cells))[i]
+        tds = "".join(f'<td class="{"l" if h in _LEFT else ""}">{escape(c)}</td>'
+                      for h, c in zip(header, row, strict=True))
+        body.append(f'<tr class="{cls}">{tds}</tr>')
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def page(case, table2: dict, time_rows, rate_rows, figures, crossover) -> str:
+    """The HTML text. ``figures`` is a list of (FigureSpec, png bytes)."""
+    factors = table2.get("factors", {})
+    parts = [
+        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>apm report: {escape(case.case)}</title>", f"<style>{CSS}</style></head><body>",
+        f"<h1>Aero-propulsive model report: {escape(case.case)}</h1>",
+        f"<p>Aircraft {escape(case.aircraft.name)}; engines {case.engines.count} x "
+        f"{escape(case.engines.name)}. Improved method in <code>{escape(table2['out'])}</code>"
+        + (f", paper method in <code>{escape(table2['paper_out'])}</code>"
+           if table2.get("paper_out") else "")
+        + f". Paper table: <code>{escape(table2['paper_table'])}</code>.</p>",
+        "<h2>Table 2: errors of the models and outputs</h2>",
+    ]
+    for key, title in t2.SETS:
+        rows = table2.get(key)
+        if not rows:
+            continue
+        cells = t2.table_cells(rows, factors)
+        classes = ["fail" if c[-1] == "NO" else "" for c in cells]
+        parts += [f"<h3>{escape(title)}</h3>", _table(t2.COLUMNS, cells, classes)]
+    parts.append('<ul class="notes">' + "".join(f"<li>{escape(n)}</li>" for n in t2.NOTES)
+                 + "</ul>")
+    header = [h for _, h, _ in analysis.ERROR_COLUMNS]
+    xs = ", ".join(f"{k} {v:,.0f} ft" for k, v in crossover.items())
+    parts += [
+        "<h2>Error analysis (section 6)</h2>",
+        "<p>Percent error = (predicted - actual) / actual. MSE in min<sup>2</sup>, mean error "
+        f"in min. Crossover altitudes: {escape(xs)}. Baselines: the other polars of the same "
+        "pipeline, each with its own fitted descent throttle. Italic rows: published "
+        "figures.</p>",
+        "<h3>Time to climb and to descend</h3>",
+        _table(header, analysis.cells(time_rows),
+               ["ref" if r.get("note", "").startswith("reference") else "" for r in time_rows]),
+        "<h3>Rates of climb and descent (selected polar)</h3>",
+        _table(header, analysis.cells(rate_rows),
+               ["ref" if r.get("note", "").startswith("reference") else "" for r in rate_rows]),
+        "<h2>Figures</h2>",
+    ]
+    for spec, png in figures:
+        data = base64.b64encode(png).decode("ascii")
+        parts.append(
+            f'<figure id="{escape(spec.name)}"><img alt="{escape(spec.title)}" '
+            f'data-file="figures/{escape(spec.name)}" src="data:image/png;base64,{data}">'
+            f"<figcaption><b>{escape(spec.title)}.</b> {escape(spec.caption)} "
+            f"(<code>figures/{escape(spec.name)}</code>)</figcaption></figure>")
+    parts.append("</body></html>\n")
+    return "\n".join(parts)

@@ -1,0 +1,85 @@
+# Airbus A320-214 (2 x CFM56-5B4), with the bundled tables that OpenAP 2.6.2 generated
+# (datasets/README.md, "A320"). A second case next to configs/b737-400.yaml: nothing
+# about the aircraft lives in code.
+case: a320
+method: improved            # paper | improved (see README "Methods")
+
+aircraft:
+  name: Airbus A320-214
+  # OpenAP's A320 (openap.prop.aircraft("A320")): wing area 124 m2, sweep 25 deg, no
+  # t/c (its drag model then assumes 0.12), MTOW 78,000 kg. The tables were generated
+  # with exactly these, so C_L and C_D here match datasets/a320/truth/. Airbus's
+  # published reference area is 122.6 m2; using it would rescale C_L and C_D by 1.011
+  # (predictions unchanged) and break the comparison with the truth polar.
+  wing_area_m2: 124.0
+  sweep_deg: 25.0
+  thickness_to_chord: 0.12
+  mtow_kg: 78000            # OpenAP / Airbus, the 78 t weight variant
+  mzfw_kg: 62500            # Airbus A320 aircraft characteristics (OpenAP lists none)
+
+engines:
+  name: CFM56-5B4
+  count: 2
+  # OpenAP's engine table: max_thrust 117,900 N = 26,505 lbf (the EASA type-certificate
+  # take-off rating of the CFM56-5B4, 117.9 kN / 26,500 lbf).
+  takeoff_thrust_lbf: 26500          # sea-level static take-off, per engine
+  # Derived from OpenAP (the truth behind the tables): Thrust("A320").climb at M0.8 /
+  # 35,000 ft is 5,172 lbf per engine (segment 3, independent of the rate of climb).
+  # OpenAP's engine table (Svoboda's database) gives 22,241 N = 5,000 lbf cruise
+  # thrust at M0.8 / 35,000 ft, which OpenAP anchors at 36,089 ft.
+  reference_point_thrust_lbf: 5170   # at the reference point, per engine
+  reference_point: {mach: 0.8, altitude_ft: 35000}
+  scaling: takeoff                   # takeoff | reference_point | interpolated
+  rating_breaks_ft: [30000]          # OpenAP's climb rating changes above 30,000 ft
+  reference_engine:                  # the engine whose table fit-thrust fits
+    name: JT9D-7A
+    takeoff_thrust_lbf: 46150        # FAA type certificate E20EA, dry
+
+data:                                # relative to this file
+  thrust: ../datasets/jt9d-7a/thrust.parquet
+  climb: ../datasets/a320/climb.parquet
+  descent: ../datasets/a320/descent.parquet
+  truth: ../datasets/a320/truth
+
+schedules:                           # as generated (datasets/a320/truth/aircraft.yaml)
+  climb: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 300, mach: 0.78}
+  descent: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 280, mach: 0.78}
+
+ga:
+  profile: ga/fast.yaml              # relative to this file
+  seed: 2026
+
+drag:
+  model: ccdrdp                      # ccdrdp (Eq. 13) | scdp (Eq. 5) | ccdp (Eq. 8)
+
+descent:
+  throttle: fitted                   # fitted (GA, beta_t linear in h) | fixed
+  throttle_fixed: 0.1                # beta_t when throttle: fixed
+
+predict:
+  step_ft: 50.0
+
+models:                              # coefficient bounds in normalised units [-1, 1] unless set
+  thrust:                            # the same JT9D table as configs/b737-400.yaml
+    coefficient_bounds:
+      b2: [-2, 2]                    # this JT9D table's optimum is b2 = 1.22
+  altitude_climb:                    # Eq. 14 (method: paper) on these data: c9 = 2.29,
+    coefficient_bounds:              # d9 = -2.64 unconstrained; [-1, 1] raises its MSE by 130%
+      c9: [-4, 4]
+      d9: [-4, 4]
+  altitude_descent:                  # Eq. 17 (paper): c11 = 6.35 unconstrained ([-1, 1]
+    coefficient_bounds:              # raises its MSE by 2,290%); then b11 = -1.58 (+5.2%)
+      b11: [-4, 4]
+      c11: [-16, 16]
+  throttle:                          # improved: with [-1, 1] the GA puts the hinge slope p2
+    coefficient_bounds:              # at its bound +1 (time MSE 5.78e-5 min^2); free, it is
+      p2: [-4, 4]                    # p2 = 1.48 (2.47e-5 min^2)
+  drag:                              # Eq. 13's 15 terms are nearly collinear on climb data
+    on_bound: warn                   # (see configs/b737-400.yaml)
+
+report:
+  # T: the same JT9D-like table as configs/b737-400.yaml, so the same bound: 471,757
+  # lbf^2 with one Eq. (4) per rating band (3.85 x the paper's 122,675; 668,469 with
+  # one Eq. 4). Out of reach with the paper's thrust form on these data.
+  # Not allowed for: dh/dt (descent) is 7.6 (ft/min)^2, 1.5 x the paper's (README).
+  table2_factors: {T: 4.0}
