@@ -36,14 +36,14 @@ import pyarrow.parquet as pq
 
 from apm_cli import __version__
 from apm_cli.errors import ApmError, InputError
+from apm_cli.units import FT_M as M_PER_FT
+from apm_cli.units import KT_M_S as M_S_PER_KT
+from apm_cli.units import LB_KG as KG_PER_LB
+from apm_cli.units import LBF_N as N_PER_LBF
+from apm_cli.units import MIN_S as S_PER_MIN
+from apm_cli.units import NM_M
 
-# Exact unit definitions (international foot, nautical mile, pound, pound-force).
-M_PER_FT = 0.3048
-M_S_PER_KT = 1852.0 / 3600.0
-N_PER_LBF = 4.4482216152605
-KG_PER_LB = 0.45359237
-KM_PER_NM = 1.852
-S_PER_MIN = 60.0
+KM_PER_NM = NM_M / 1000.0
 M_S_PER_FT_MIN = M_PER_FT / S_PER_MIN
 
 PARQUET_METADATA_KEY = b"apm"
