@@ -160,9 +160,10 @@ class Case:
         """Whether an improvement of the ``improved`` method is on for this case."""
         return self.method == "improved" and bool(getattr(self.improvements, improvement))
 
-    def uses_table_rates(self, table) -> bool:
-        """Whether derive-drag takes the rate of climb from the table's roc_ft_min."""
-        return self.uses("table_rates") and "roc_ft_min" in table
+    def uses_table_rates(self, table, column: str = "roc_ft_min") -> bool:
+        """Whether the rates come from the table's ``column`` (``roc_ft_min`` of a
+        climb table, ``rod_ft_min`` of a descent table), not the altitude model."""
+        return self.uses("table_rates") and column in table
 
     @property
     def polar_altitude_degree(self) -> int:

@@ -132,6 +132,38 @@ def error_stats(pred, ref, altitude_ft, crossover_ft) -> dict:
             "above_crossover": block(ok & (h >= crossover_ft)), "crossover_ft": crossover_ft}
 
 
+def prediction_errors(time_pred, time_ref, rate_pred, rate_table, rate_model, altitude_ft,
+                      crossover_ft, derived_from_table: bool, rate_column: str | None) -> dict:
+    """Section 6's analysis of the times and of the rates against the table's rates
+    (``rate_vs_reference``) and the altitude model's (``rate_vs_altitude_model``);
+    ``rate_vs_derivation`` is the one the APM was derived from (Table 2's dh/dt row)."""
+    errors = {
+        "time": error_stats(time_pred, time_ref, altitude_ft, crossover_ft),
+        "rate_vs_reference": error_stats(rate_pred, rate_table, altitude_ft, crossover_ft),
+        "rate_vs_altitude_model": error_stats(rate_pred, rate_model, altitude_ft, crossover_ft),
+        "rate_reference": f"table {rate_column}" if rate_column else "altitude model",
+    }
+    errors["rate_vs_derivation"] = errors[
+        "rate_vs_reference" if derived_from_table else "rate_vs_altitude_model"]
+    return errors
+
+
+def _load_models(case, out, phase: str, schedule, form) -> dict:
+    """Thrust, polar, velocity and altitude models of one phase, from the build folder."""
+    from . import stages
+
+    velocity = stages.load_velocity(out, phase)
+    return {
+        "thrust": stages.load_thrust(case, out),
+        "polar": stages.load_polar(case, out, form),
+        "velocity": velocity,
+        "altitude": stages.load_altitude(out, phase),
+        "crossover_ft": float(m_to_ft(velocity_crossover_m(velocity, schedule))),
+        "wing_area_m2": case.aircraft.wing_area_m2,
+        "step_ft": case.step_ft,
+    }
+
+
 @dataclass
 class ClimbModel:
     thrust: object
@@ -145,19 +177,8 @@ class ClimbModel:
 
     @classmethod
     def from_stage(cls, case, out, form=None):
-        from . import stages
-
-        velocity = stages.load_velocity(out, "climb")
-        return cls(
-            thrust=stages.load_thrust(case, out),
-            polar=stages.load_polar(case, out, form),
-            velocity=velocity,
-            altitude=stages.load_altitude(out, "climb"),
-            crossover_ft=float(m_to_ft(velocity_crossover_m(velocity, case.climb_schedule))),
-            wing_area_m2=case.aircraft.wing_area_m2,
-            fuel_burn=case.uses("fuel_burn"),
-            step_ft=case.step_ft,
-        )
+        return cls(**_load_models(case, out, "climb", case.climb_schedule, form),
+                   fuel_burn=case.uses("fuel_burn"))
 
 
 def breaks_ft(model) -> list[float]:
@@ -237,19 +258,11 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
                         ("climb_factor", state.factor), ("mass_kg", mass)):
             cols[name].append(np.asarray(v, dtype=float)[keep])
     columns = {k: np.concatenate(v) for k, v in cols.items()}
-    errors = {
-        "time": error_stats(columns["time_pred_min"], columns["time_min"],
-                            columns["altitude_ft"], model.crossover_ft),
-        "rate_vs_reference": error_stats(columns["roc_pred_ft_min"], columns["roc_ft_min"],
-                                         columns["altitude_ft"], model.crossover_ft),
-        "rate_vs_altitude_model": error_stats(columns["roc_pred_ft_min"],
-                                              columns["roc_model_ft_min"],
-                                              columns["altitude_ft"], model.crossover_ft),
-        "rate_reference": "table roc_ft_min" if "roc_ft_min" in table else "altitude model",
-    }
-    # Table 2's dh/dt row: the APM's rates against the rates it was derived from.
-    errors["rate_vs_derivation"] = errors[
-        "rate_vs_reference" if case.uses_table_rates(table) else "rate_vs_altitude_model"]
+    errors = prediction_errors(columns["time_pred_min"], columns["time_min"],
+                               columns["roc_pred_ft_min"], columns["roc_ft_min"],
+                               columns["roc_model_ft_min"], columns["altitude_ft"],
+                               model.crossover_ft, case.uses_table_rates(table, "roc_ft_min"),
+                               "roc_ft_min" if "roc_ft_min" in table else None)
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv}}
 
@@ -268,8 +281,6 @@ class DescentModel:
 
     @classmethod
     def from_stage(cls, case, out, table, form=None):
-        from . import stages
-
         if "weight_kg" in table:
             # Top-of-descent weight (the table is sorted by altitude).
             weight = float(table["weight_kg"][-1])
@@ -278,16 +289,9 @@ class DescentModel:
         else:
             raise InputError(f"{case.data.descent}: no weight_kg column; set descent.weight_kg "
                              f"in {case.path}")
-        velocity = stages.load_velocity(out, "descent")
         return cls(
-            thrust=stages.load_thrust(case, out),
-            polar=stages.load_polar(case, out, form),
-            velocity=velocity,
-            altitude=stages.load_altitude(out, "descent"),
-            crossover_ft=float(m_to_ft(velocity_crossover_m(velocity, case.descent_schedule))),
-            wing_area_m2=case.aircraft.wing_area_m2,
+            **_load_models(case, out, "descent", case.descent_schedule, form),
             weight_kg=weight,
-            step_ft=case.step_ft,
             mass_profile=((table["altitude_ft"], table["weight_kg"])
                           if case.uses("fuel_burn") and "weight_kg" in table else None),
         )
@@ -352,16 +356,9 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
                "rod_pred_ft_min": m_s_to_ft_min(rate_out), "rod_model_ft_min": ref_model,
                "throttle": throttle(h), "tas_m_s": state.tas_m_s, "mach": state.mach,
                "cl": cl, "cd": cd, "thrust_n": thrust, "descent_factor": state.factor}
-    errors = {
-        "time": error_stats(t, table["time_min"], h, model.crossover_ft),
-        "rate_vs_reference": error_stats(columns["rod_pred_ft_min"], ref, h, model.crossover_ft),
-        "rate_vs_altitude_model": error_stats(columns["rod_pred_ft_min"], ref_model, h,
-                                              model.crossover_ft),
-        "rate_reference": "table rod_ft_min" if "rod_ft_min" in table else "altitude model",
-    }
-    uses_table = case.uses("table_rates") and "rod_ft_min" in table
-    errors["rate_vs_derivation"] = errors[
-        "rate_vs_reference" if uses_table else "rate_vs_altitude_model"]
+    errors = prediction_errors(t, table["time_min"], columns["rod_pred_ft_min"], ref, ref_model,
+                               h, model.crossover_ft, case.uses_table_rates(table, "rod_ft_min"),
+                               "rod_ft_min" if "rod_ft_min" in table else None)
     conv = float(np.nanmax(np.abs(t - t_half), initial=0.0))
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv}}

@@ -23,7 +23,7 @@ from .models import fitting
 from .models import throttle as throttlem
 from .models import thrust as thr
 from .models import velocity as vel
-from .units import ft_min_to_m_s, ft_to_m, kt_to_m_s, lbf_to_n, m_s_to_kt, m_to_ft, n_to_lbf
+from .units import ft_min_to_m_s, ft_to_m, kt_to_m_s, m_s_to_kt, m_to_ft
 
 
 def _ga_summary(fit: fitting.LinearFit | None, result: ga.GAResult | None = None) -> dict:
@@ -63,9 +63,10 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
     names = thr.thrust_names(degrees)
     breaks = tuple(case.engines.rating_breaks_ft) if case.uses("thrust_rating_breaks") else ()
     edges = [-np.inf, *breaks, np.inf]
-    fits, bands = [], []
+    fits, bands, counts = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = (h > lo) & (h <= hi)
+        counts.append(float(sel.sum()))
         if sel.sum() < 2 * len(names):
             raise InputError(f"{case.data.thrust}: only {int(sel.sum())} rows between the rating "
                              f"breaks {lo:g} and {hi:g} ft; need at least {2 * len(names)}")
@@ -108,10 +109,8 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
                                    for i, f in enumerate(fits)})
     ga_sum = _ga_summary(fit)
     if len(fits) > 1:  # one fit per rating band: the whole table's MSEs are row-weighted
-        counts = np.array([np.count_nonzero((h > lo) & (h <= hi)) for lo, hi in
-                           zip(edges[:-1], edges[1:], strict=True)], dtype=float)
-        cert = float(np.dot(counts, [f.result.certificate_mse for f in fits]) / counts.sum())
-        ga_mse = float(np.dot(counts, [f.result.mse for f in fits]) / counts.sum())
+        cert = float(np.dot(counts, [f.result.certificate_mse for f in fits]) / sum(counts))
+        ga_mse = float(np.dot(counts, [f.result.mse for f in fits]) / sum(counts))
         ga_sum.update(certificate_mse=cert, ga_mse=ga_mse, gap=(ga_mse - cert) / cert,
                       wall_time_s=sum(f.result.wall_time_s for f in fits))
     return {"stage": "fit-thrust", "method": case.method,
@@ -314,7 +313,7 @@ def derive_points(case: Case, table, thrust, altitude, velocity) -> dict:
         except InputError as exc:
             keep[i] = False
             reason[i] = f"outside a model's range: {exc}"
-    ok = keep
+    ok = keep.copy()  # usable inputs; `keep` also loses the non-physical points below
     mass = mass_along_climb(case, table)
     a = isa.speed_of_sound_m_s(h_m)
     mach = np.where(ok, tas / a, np.nan)
@@ -335,8 +334,9 @@ def derive_points(case: Case, table, thrust, altitude, velocity) -> dict:
     for i in np.flatnonzero(ok):
         if not roc[i] > 0:
             keep[i] = False
-            reason[i] = (f"rate of climb {roc[i]:.0f} ft/min from the altitude model is not "
-                         "positive: thrust below drag in climb")
+            source = "the table" if table_rates else "the altitude model"
+            reason[i] = (f"rate of climb {roc[i]:.0f} ft/min from {source} is not positive: "
+                         "thrust below drag in climb")
         elif not (cd[i] > 0 and cl[i] > 0):
             keep[i] = False
             reason[i] = f"non-physical coefficients C_L={cl[i]:.4f}, C_D={cd[i]:.4f}"
@@ -361,29 +361,26 @@ def load_truth(case: Case) -> dict | None:
     return truth
 
 
-def truth_cd(truth: dict, cl, mach) -> np.ndarray:
-    """C_D of the truth polar at (C_L, M), interpolated on its grid."""
+def _grid_interpolator(grid_table: dict, x: str, y: str, value: str):
+    """Linear interpolator of ``value`` on the regular (x, y) grid of a truth table."""
     from scipy.interpolate import RegularGridInterpolator
 
-    g = truth["drag_polar"]
-    ms, cls_ = np.unique(g["mach"]), np.unique(g["cl"])
-    order = np.lexsort((g["cl"], g["mach"]))
-    grid = np.asarray(g["cd"])[order].reshape(ms.size, cls_.size)
-    f = RegularGridInterpolator((ms, cls_), grid, bounds_error=False, fill_value=None)
-    return f(np.stack([np.asarray(mach, float), np.asarray(cl, float)], axis=-1))
+    xs, ys = np.unique(grid_table[x]), np.unique(grid_table[y])
+    order = np.lexsort((grid_table[y], grid_table[x]))
+    grid = np.asarray(grid_table[value])[order].reshape(xs.size, ys.size)
+    f = RegularGridInterpolator((xs, ys), grid, bounds_error=False, fill_value=None)
+    return lambda a, b: f(np.stack([np.asarray(a, float), np.asarray(b, float)], axis=-1))
+
+
+def truth_cd(truth: dict, cl, mach) -> np.ndarray:
+    """C_D of the truth polar at (C_L, M), interpolated on its grid."""
+    return _grid_interpolator(truth["drag_polar"], "mach", "cl", "cd")(mach, cl)
 
 
 def truth_thrust_n(case: Case, truth: dict, mach, altitude_ft, column="thrust_climb_n"):
     """Total thrust of the real engines [N] at (M, h), from the truth grid."""
-    from scipy.interpolate import RegularGridInterpolator
-
-    g = truth["thrust"]
-    ms, hs = np.unique(g["mach"]), np.unique(g["altitude_ft"])
-    order = np.lexsort((g["altitude_ft"], g["mach"]))
-    grid = np.asarray(g[column])[order].reshape(ms.size, hs.size)
-    f = RegularGridInterpolator((ms, hs), grid, bounds_error=False, fill_value=None)
-    return case.engines.count * f(np.stack([np.asarray(mach, float),
-                                            np.asarray(altitude_ft, float)], axis=-1))
+    per_engine = _grid_interpolator(truth["thrust"], "mach", "altitude_ft", column)
+    return case.engines.count * per_engine(mach, altitude_ft)
 
 
 def truth_columns(case: Case, points: dict, truth: dict) -> dict:
@@ -420,7 +417,7 @@ def truth_columns(case: Case, points: dict, truth: dict) -> dict:
 def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     """CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8)."""
     started = time.time()
-    cols, meta = art.read_parquet(out / "drag_points.parquet", "derive-drag")
+    cols, _ = art.read_parquet(out / "drag_points.parquet", "derive-drag")
     cl, mach, cd = cols["cl"], cols["mach"], cols["cd"]
     if cl.size < 15:
         raise InputError(f"fit-drag: only {cl.size} usable drag points; need at least 15")
@@ -453,7 +450,8 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
                       settings, progress)
     polar = dragm.DragPolar("scdp", np.asarray(res.coef), cl_range, m_range)
     met = fitting.metrics(polar.cd(cl, mach) - cd, cd)
-    polars["scdp"] = {**polar.record(), "solver": res.to_dict(dragm.SCDP_NAMES), "metrics": met}
+    polars["scdp"] = {**polar.record(), "solver": res.to_dict(dragm.SCDP_NAMES), "metrics": met,
+                      "bound_warnings": fitting.pinned_warnings(dragm.SCDP_NAMES, res, "drag")}
     summary_fits["scdp"] = {**met, "unit": "-", **_ga_summary(None, res)}
     results["scdp"] = res
     record = {"stage": "fit-drag", "method": case.method, "selected": case.drag_model,
@@ -505,17 +503,15 @@ def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None 
     result = predict.predict_climb(case, model, table)
     if strict and result["failures"]:
         raise predict.PredictionError("; ".join(result["failures"]))
-    meta = {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
-            "errors": result["errors"], "failures": result["failures"],
-            "convergence": result["convergence"],
-            "provenance": art.provenance(case.path, [case.data.climb, out / "drag.json",
-                                                     out / "thrust.json"], started)}
+    summary = {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
+               "errors": result["errors"], "failures": result["failures"],
+               "convergence": result["convergence"]}
     if write:
+        meta = {**summary, "provenance": art.provenance(
+            case.path, [case.data.climb, out / "drag.json", out / "thrust.json"], started)}
         art.write_parquet(out / "climb_prediction.parquet", result["columns"], meta)
         art.write_json(out / "climb_errors.json", meta)
-    return {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
-            "errors": result["errors"], "failures": result["failures"],
-            "convergence": result["convergence"]}
+    return summary
 
 
 def predict_descent(case: Case, out: Path, settings, strict: bool = False, progress=None,
@@ -528,20 +524,18 @@ def predict_descent(case: Case, out: Path, settings, strict: bool = False, progr
     result = predict.predict_descent(case, model, table, throttle)
     if strict and result["failures"]:
         raise predict.PredictionError("; ".join(result["failures"]))
-    meta = {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
-            "throttle": thr_record, "errors": result["errors"], "failures": result["failures"],
-            "convergence": result["convergence"], "weight_kg": model.weight_kg,
-            "provenance": art.provenance(case.path, [case.data.descent, out / "drag.json",
-                                                     out / "thrust.json"], started)}
+    summary = {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
+               "throttle": thr_record, "errors": result["errors"],
+               "failures": result["failures"], "convergence": result["convergence"]}
     if write:
+        meta = {**summary, "weight_kg": model.weight_kg, "provenance": art.provenance(
+            case.path, [case.data.descent, out / "drag.json", out / "thrust.json"], started)}
         art.write_parquet(out / "descent_prediction.parquet", result["columns"], meta)
         art.write_json(out / "descent_errors.json", meta)
         if res is not None:
             _write_history(out, "throttle", {"throttle": res})
-    return {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
-            "throttle": thr_record, "errors": result["errors"], "failures": result["failures"],
-            "convergence": result["convergence"]}
+    return summary
 
 
 __all__ = ["fit_thrust", "fit_altitude", "fit_velocity", "derive_drag", "fit_drag",
-           "predict_climb", "predict_descent", "lbf_to_n", "n_to_lbf"]
+           "predict_climb", "predict_descent"]

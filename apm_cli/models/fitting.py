@@ -52,6 +52,17 @@ def bounds_problem(names, coef, lower, upper, x_unconstrained) -> list[str]:
     return out
 
 
+def pinned_warnings(names, result, model: str) -> list[str]:
+    """Coefficients of a nonlinear GA fit that ended on a bound (``result.at_bound``).
+
+    There is no unconstrained optimum to compare with, so these are recorded as
+    warnings in the artefact; widening the bound and refitting tells.
+    """
+    return [f"{model}: coefficient {names[i]} at its bound {float(result.coef[i]):+.6g}; "
+            f"widen models.{model}.coefficient_bounds.{names[i]} to check"
+            for i in result.at_bound]
+
+
 def fit_linear(
     X: np.ndarray,
     y: np.ndarray,

@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import ga
 from .. import predict as pr
+from . import fitting
 
 H_SCALE = 1e-5
 INFEASIBLE_MSE = 1e6  # min^2: an individual whose descent stalls somewhere
@@ -111,7 +112,7 @@ def derive_throttle_points(case, model: pr.DescentModel, table):
     the rate of descent [ft/min] per unit of throttle.
     """
     h = table["altitude_ft"]
-    if case.uses("table_rates") and "rod_ft_min" in table:
+    if case.uses_table_rates(table, "rod_ft_min"):
         rod = table["rod_ft_min"]
     else:
         rod = model.altitude.roc_at(None, h, table["time_min"], allow_extrapolation=True)
@@ -129,8 +130,6 @@ def derive_throttle_points(case, model: pr.DescentModel, table):
 
 
 def fit_derived(case, model: pr.DescentModel, table, settings, progress=None):
-    from . import fitting
-
     h, beta, per_beta, rod = derive_throttle_points(case, model, table)
     n_above = int(np.count_nonzero(h > model.crossover_ft))
     proto = DerivedThrottle((), (float(h.min()), float(h.max())), model.crossover_ft,
@@ -153,8 +152,8 @@ def fit_derived(case, model: pr.DescentModel, table, settings, progress=None):
         "coefficients": dict(zip(sched.names, sched.coef, strict=True)),
         "altitude_range_ft": list(sched.altitude_range_ft),
         "crossover_ft": sched.crossover_ft,
-        "rates_from": "table rod_ft_min" if case.uses("table_rates") and "rod_ft_min" in table
-                      else "altitude model",
+        "rates_from": ("table rod_ft_min" if case.uses_table_rates(table, "rod_ft_min")
+                       else "altitude model"),
         "derived_beta": {"altitude_ft": h.tolist(), "beta": beta.tolist()},
         "fit_rate_rmse_ft_min": float(np.sqrt(np.mean(rate_err**2))),
         **fit.record(),
@@ -187,5 +186,6 @@ def fit_or_fix(case, model: pr.DescentModel, table, settings, progress=None):
         "crossover_ft": model.crossover_ft,
         "mse_min2": float(res.mse),
         "solver": res.to_dict(names),
+        "bound_warnings": fitting.pinned_warnings(names, res, "throttle"),
     }
     return sched, record, res
