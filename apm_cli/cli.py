@@ -293,88 +293,39 @@ def _print_summary(summary: dict):
         out_console.print(f"[bold]{k}[/bold]: {v}")
 
 
-@app.command("fit-thrust")
-def fit_thrust_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-):
-    """Fit the propulsive model, Eq. (4), to the reference engine's thrust table."""
-    from . import stages
+def _fit_command(name: str, stage: str, doc: str) -> None:
+    """Register ``apm <name>``: a GA fit stage that calls ``stages.<stage>``."""
 
-    with _Run(config, out, json_, quiet, debug, method) as r:
-        r.show(
-            stages.fit_thrust(
-                r.case,
-                r.out,
-                r.settings(workers, seed, profile, executor, scheduler),
-                r.ga_progress("fit-thrust"),
-            )
-        )
+    def command(
+        config: ConfigOpt = DEFAULT_CONFIG,
+        out: OutOpt = None,
+        method: MethodOpt = None,
+        json_: JsonOpt = False,
+        quiet: QuietOpt = False,
+        debug: DebugOpt = False,
+        workers: WorkersOpt = None,
+        seed: SeedOpt = None,
+        profile: ProfileOpt = None,
+        executor: ExecutorOpt = None,
+        scheduler: SchedulerOpt = None,
+    ):
+        from . import stages
 
+        with _Run(config, out, json_, quiet, debug, method) as r:
+            settings = r.settings(workers, seed, profile, executor, scheduler)
+            r.show(getattr(stages, stage)(r.case, r.out, settings, r.ga_progress(name)))
 
-@app.command("fit-altitude")
-def fit_altitude_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-):
-    """Fit the climb and descent altitude models (Eqs. 14/17, or crossover-aware)."""
-    from . import stages
-
-    with _Run(config, out, json_, quiet, debug, method) as r:
-        r.show(
-            stages.fit_altitude(
-                r.case,
-                r.out,
-                r.settings(workers, seed, profile, executor, scheduler),
-                r.ga_progress("fit-altitude"),
-            )
-        )
+    command.__doc__ = doc
+    command.__name__ = f"{stage}_cmd"
+    app.command(name)(command)
 
 
-@app.command("fit-velocity")
-def fit_velocity_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-):
-    """Fit the TAS models (Eqs. 16/19), or take the exact schedule (improved)."""
-    from . import stages
-
-    with _Run(config, out, json_, quiet, debug, method) as r:
-        r.show(
-            stages.fit_velocity(
-                r.case,
-                r.out,
-                r.settings(workers, seed, profile, executor, scheduler),
-                r.ga_progress("fit-velocity"),
-            )
-        )
+_fit_command("fit-thrust", "fit_thrust",
+             "Fit the propulsive model, Eq. (4), to the reference engine's thrust table.")
+_fit_command("fit-altitude", "fit_altitude",
+             "Fit the climb and descent altitude models (Eqs. 14/17, or crossover-aware).")
+_fit_command("fit-velocity", "fit_velocity",
+             "Fit the TAS models (Eqs. 16/19), or take the exact schedule (improved).")
 
 
 @app.command("derive-drag")
@@ -400,32 +351,8 @@ def derive_drag_cmd(
         r.show(summary)
 
 
-@app.command("fit-drag")
-def fit_drag_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-):
-    """Fit CCDRDP, Eq. (13), and the SCDP and CCDP baselines to the derived points."""
-    from . import stages
-
-    with _Run(config, out, json_, quiet, debug, method) as r:
-        r.show(
-            stages.fit_drag(
-                r.case,
-                r.out,
-                r.settings(workers, seed, profile, executor, scheduler),
-                r.ga_progress("fit-drag"),
-            )
-        )
+_fit_command("fit-drag", "fit_drag",
+             "Fit CCDRDP, Eq. (13), and the SCDP and CCDP baselines to the derived points.")
 
 
 PolarOpt = Annotated[
