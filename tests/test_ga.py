@@ -205,6 +205,8 @@ def test_paper_variant_close_to_certificate(bounded):
     result = fit_linear(X, y, lower, upper, PAPER_SMALL)
     assert result.solver == "ga-paper"
     assert 0.0 <= result.gap < 0.1
+    # The coefficients returned are the ones whose MSE is reported.
+    assert quadratic_form(X, y)(result.coef[None])[0] == pytest.approx(result.mse, rel=1e-12)
     assert np.all(result.coef >= lower) and np.all(result.coef <= upper)
     if bounded:  # the set-up does make a bound active at the optimum
         cert = result.certificate_coef
@@ -222,6 +224,7 @@ def test_improved_variant_reaches_certificate(problem):
         lower, upper = 0.2 * lower, 0.2 * upper  # cuts the coefficients of up to 0.3
     result = fit_linear(X, y, lower, upper, IMPROVED)
     assert result.solver == "ga-improved"
+    assert quadratic_form(X, y)(result.coef[None])[0] == pytest.approx(result.mse, rel=1e-12)
     assert np.all(result.coef >= lower) and np.all(result.coef <= upper)
     assert result.gap <= 1e-6
     assert result.gap >= -1e-9

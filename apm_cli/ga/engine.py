@@ -260,7 +260,7 @@ def _run(objective, lower, upper, s: GASettings, seed: np.random.SeedSequence,
         f_next = np.empty(pop)
         f_next[:e] = f[keep]
         f_next[e:] = objective(C_kids)
-        if improved or g + 1 == gens:
+        if improved:  # the paper variant decodes its final population once, below
             C_next = np.empty_like(C_kids, shape=(pop, n))
             C_next[:e] = C[keep]
             C_next[e:] = C_kids
@@ -274,10 +274,10 @@ def _run(objective, lower, upper, s: GASettings, seed: np.random.SeedSequence,
             best_so_far = min(best_so_far, history[g])
             if stall >= s.stall_generations:
                 done = g + 1
-                if not improved:
-                    C = decode(G)
                 break
-    history[done:] = history[done - 1] if done > 0 else f.min()
+    if not improved:
+        C = decode(G)
+    history[done:] = history[done - 1]
     best = int(np.argmin(f))
     return C[best].copy(), float(f[best]), history, done
 
