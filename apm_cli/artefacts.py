@@ -570,6 +570,11 @@ def write_json(path: str | os.PathLike, obj: dict) -> Path:
     """
     text = json.dumps(_jsonable(obj, "$"), indent=2, allow_nan=False) + "\n"
     data = text.encode("utf-8")
+    return write_bytes(path, data)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, rename)."""
     return _atomic_write(path, lambda fh: fh.write(data))
 
 

@@ -453,7 +453,7 @@ def report_cmd(
             per_row = r.case.table2_factors
             failing = report.check_table2(result["table2"]["rows"], factor, per_row)
             for row in failing:
-                allowed = per_row.get(row["name"], factor)
+                allowed = row["allowed"]
                 err_console.print(
                     f"[red]{row['name']}: MSE {row['mse']:.4g} {row['unit']} is "
                     f"{row['ratio']:.3g} x the paper's {row['paper_mse']:.4g} "

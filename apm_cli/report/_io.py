@@ -82,13 +82,8 @@ class Run:
         return self.json("drag.json")["selected"]
 
 
-def write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, rename)."""
-    return art._atomic_write(path, lambda fh: fh.write(data))
-
-
 def write_text(path: Path, text: str) -> Path:
-    return write_bytes(path, text.encode("utf-8"))
+    return art.write_bytes(path, text.encode("utf-8"))
 
 
 def remove_stale(folder: Path, keep: set[str], pattern: str = "*.png") -> None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ from .. import __version__
 from .. import artefacts as art
 from ..errors import ApmError
 from ..units import n_to_lbf
-from ._io import HISTORY_FILES, Run, write_bytes
+from ._io import HISTORY_FILES, Run
 
 SINGLE = (6.4, 4.8)
 DOUBLE = (9.6, 4.8)
@@ -77,6 +76,16 @@ def _method_legend(ax, runs: list[Run], data_label: str = "table", loc="best"):
     handles += [Line2D([], [], color="k", ls=STYLE[r.method]["ls"], label=f"{r.method} method")
                 for r in runs]
     ax.legend(handles=handles, loc=loc, fontsize=8)
+
+
+def _pct_panel(ax, run, phase: str, xlabel: str, title: str) -> None:
+    """The right-hand panel of Figs. 5, 7 and 8: percent error against altitude."""
+    _crossover(ax, run, phase)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("Altitude [ft]")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
 
 
 def _crossover(ax, run: Run, phase: str, axis: str = "y"):
@@ -241,16 +250,12 @@ def fig_climb_trajectories(improved: Run, paper: Run | None) -> Figure:
         ax2.plot(p["error_pct"], p["altitude_ft"], st["marker"], color=st["color"], ms=3,
                  ls="none", label=f"{run.method} method")
     _crossover(ax, improved, "climb")
-    _crossover(ax2, improved, "climb")
     ax.set_xlabel("Time to climb [min]")
     ax.set_ylabel("Altitude [ft]")
     ax.set_title("Trajectories: table (dots), APM (lines)", fontsize=10)
     _method_legend(ax, runs, loc="lower right")
-    ax2.axvline(0.0, color="k", lw=0.8)
-    ax2.set_xlabel("Time-to-climb error, (APM - table) / table [%]")
-    ax2.set_ylabel("Altitude [ft]")
-    ax2.set_title("Percent error, all weights", fontsize=10)
-    ax2.legend(fontsize=8)
+    _pct_panel(ax2, improved, "climb", "Time-to-climb error, (APM - table) / table [%]",
+               "Percent error, all weights")
     fig.suptitle("Fig. 5: actual and APM climb trajectories")
     return fig
 
@@ -269,16 +274,12 @@ def fig_descent_trajectory(improved: Run, paper: Run | None) -> Figure:
         ax2.plot(p["error_pct"][o], p["altitude_ft"][o], color=st["color"], ls=st["ls"],
                  marker=st["marker"], ms=4, label=f"{run.method} method")
     _crossover(ax, improved, "descent")
-    _crossover(ax2, improved, "descent")
     ax.set_xlabel("Time to descend [min]")
     ax.set_ylabel("Altitude [ft]")
     ax.set_title("Trajectory: table (dots), APM (lines)", fontsize=10)
     _legend_coloured(ax, runs, loc="lower right")
-    ax2.axvline(0.0, color="k", lw=0.8)
-    ax2.set_xlabel("Time-to-descend error, (APM - table) / table [%]")
-    ax2.set_ylabel("Altitude [ft]")
-    ax2.set_title("Percent error", fontsize=10)
-    ax2.legend(fontsize=8)
+    _pct_panel(ax2, improved, "descent", "Time-to-descend error, (APM - table) / table [%]",
+               "Percent error")
     fig.suptitle("Fig. 7: actual and APM descent trajectories")
     return fig
 
@@ -314,12 +315,8 @@ def fig_rate_of_climb(improved: Run, paper: Run | None) -> Figure:
     ax.set_ylabel("Rate of climb, APM [ft/min]")
     ax.set_title("APM against the table", fontsize=10)
     ax.legend(fontsize=8)
-    _crossover(ax2, improved, "climb")
-    ax2.axvline(0.0, color="k", lw=0.8)
-    ax2.set_xlabel("(APM - reference) / reference [%]")
-    ax2.set_ylabel("Altitude [ft]")
-    ax2.set_title("Against the rates each APM was derived from", fontsize=10)
-    ax2.legend(fontsize=8)
+    _pct_panel(ax2, improved, "climb", "(APM - reference) / reference [%]",
+               "Against the rates each APM was derived from")
     fig.suptitle("Fig. 8: actual and APM rates of climb (all weights)")
     return fig
 
@@ -534,8 +531,8 @@ def render_all(improved: Run, paper: Run | None, fig_dir: Path) -> list[tuple[Fi
     key = _figures_key([improved] + ([paper] if paper is not None else []))
     manifest = fig_dir / MANIFEST
     try:
-        old = json.loads(manifest.read_text()) if manifest.exists() else {}
-    except (OSError, ValueError):
+        old = art.read_json(manifest) if manifest.exists() else {}
+    except ApmError:
         old = {}
     by_name = {spec.name: spec for spec in FIGURES}
     if old.get("key") == key and all((fig_dir / n).is_file() for n in old.get("files", [])):
@@ -549,7 +546,7 @@ def render_all(improved: Run, paper: Run | None, fig_dir: Path) -> list[tuple[Fi
         if fig is None:
             continue
         png = png_bytes(fig)
-        write_bytes(fig_dir / spec.name, png)
+        art.write_bytes(fig_dir / spec.name, png)
         rendered.append((spec, png))
     try:
         art.write_json(manifest, {"key": key, "files": [s.name for s, _ in rendered]})

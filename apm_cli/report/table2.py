@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 
 from ..errors import InputError
+from ..models import fitting
 from ..units import n_to_lbf
 from ._io import Run
 
@@ -163,13 +164,10 @@ def model_rows(run: Run, paper: dict) -> list[dict]:
 
 
 def _metrics(pred, ref) -> dict | None:
+    """fitting.metrics over the points where both are known (the truth may be NaN)."""
     pred, ref = np.asarray(pred, dtype=float), np.asarray(ref, dtype=float)
     ok = np.isfinite(pred) & np.isfinite(ref)
-    if not ok.any():
-        return None
-    e = pred[ok] - ref[ok]
-    return {"mse": float(np.mean(e**2)), "n": int(ok.sum()),
-            "interval": [float(ref[ok].min()), float(ref[ok].max())]}
+    return fitting.metrics(pred[ok] - ref[ok], ref[ok]) if ok.any() else None
 
 
 def truth_rows(run: Run, paper: dict, engine_count: int) -> list[dict]:
@@ -248,8 +246,6 @@ def check_table2(rows: list[dict], factor: float,
 def fmt(x, spec: str = ".4g") -> str:
     if x is None:
         return "-"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
     return format(x, spec)
 
 
