@@ -369,8 +369,8 @@ def fit_linear(X, y, lower, upper, settings: GASettings,
     start = time.perf_counter()
     objective = quadratic_form(X, y)
     lower, upper = check_bounds(lower, upper, objective.n_coef)
-    cert_coef, cert_mse = certificate(X, y, lower, upper)
-    lat_coef, lat_mse = lattice_limit(objective, lower, upper, settings.bits, cert_coef)
+    cert_coef, cert_mse = certificate(X, y, lower, upper, objective)
+    _, lat_mse = lattice_limit(objective, lower, upper, settings.bits, cert_coef)
     if settings.solver == "lsq":
         coef, mse, run_mse, best_run = cert_coef.copy(), cert_mse, [cert_mse], 0
         history, gens = np.array([cert_mse]), [0]

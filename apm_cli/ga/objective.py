@@ -86,7 +86,8 @@ def check_bounds(lower, upper, n_coef: int | None = None) -> tuple[np.ndarray, n
     return lower, upper
 
 
-def certificate(X, y, lower, upper) -> tuple[np.ndarray, float]:
+def certificate(X, y, lower, upper, objective: QuadraticObjective | None = None
+                ) -> tuple[np.ndarray, float]:
     """Bound-constrained least-squares optimum of ``|X c - y|^2 / n`` and its MSE.
 
     The unconstrained solution is taken when it lies within the bounds;
@@ -94,9 +95,10 @@ def certificate(X, y, lower, upper) -> tuple[np.ndarray, float]:
     least-squares method (an exact active-set method that ends with a
     least-squares solve on the free variables), polished by repeating that
     solve on the free set it found.  The MSE is evaluated with the same
-    :class:`QuadraticObjective` the GA uses, so gaps compare like with like.
+    :class:`QuadraticObjective` the GA uses, so gaps compare like with like
+    (pass it as ``objective`` when it is already built).
     """
-    objective = quadratic_form(X, y)
+    objective = objective if objective is not None else quadratic_form(X, y)
     X = np.asarray(X, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     lower, upper = check_bounds(lower, upper, X.shape[1])

@@ -10,6 +10,8 @@ individuals or genes.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -77,12 +79,18 @@ def two_point_masks(
     return mask
 
 
+@functools.cache
 def prefix_masks(n_coef: int, bits: int) -> np.ndarray:
-    """Table (L + 1, n_coef): row c masks chromosome positions 0 .. c-1 (MSB first)."""
+    """Table (L + 1, n_coef): row c masks chromosome positions 0 .. c-1 (MSB first).
+
+    Constant for a problem: built once (read-only) rather than every generation.
+    """
     cut = np.arange(n_coef * bits + 1)[:, None]
     covered = np.clip(cut - np.arange(n_coef) * bits, 0, bits)
     full = np.int64((1 << bits) - 1)
-    return (full ^ ((np.int64(1) << (bits - covered)) - 1)).astype(np.uint32)
+    table = (full ^ ((np.int64(1) << (bits - covered)) - 1)).astype(np.uint32)
+    table.flags.writeable = False
+    return table
 
 
 def uniform_masks(
