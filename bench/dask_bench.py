@@ -1,7 +1,7 @@
 """Wall time of the paper GA profile on the local and the Dask executor, and its projection.
 
 The full profile (configs/ga/paper.yaml: population 20,000, 20,000 generations,
-best of 50 runs) takes about half an hour even on 2 cores, so this measures a
+best of 50 runs) takes the better part of an hour on 2 cores, so this measures a
 scaled-down version with the same per-generation cost (population 20,000,
 ``--generations`` generations, ``--runs`` runs) on the thrust model (Eq. 4,
 datasets/jt9d-7a/thrust.parquet) with

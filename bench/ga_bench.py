@@ -288,7 +288,7 @@ def main(argv=None):
     for pop, gens in ((2000, 100 if q else 500), (20000, 20 if q else 100)):
         t, _ = time_per_generation(thrust, pop, gens)
         per_gen[pop] = t
-        target = "<= 2.5 ms" if pop == 20000 else "(vs ~90 ms pymoo / DEAP)"
+        target = "<= 2.5 ms" if pop == 20000 else "(other libraries: table below)"
         say(f"| {pop:,} | {t * 1e3:.2f} | {target} |")
     paper = load_profile(ROOT / "configs" / "ga" / "paper.yaml")
     cores = info["nproc"] or 1
@@ -343,10 +343,10 @@ def main(argv=None):
             + ("it does not reach the optimum within 1e-6. "
                if gap[-1] > 1e-6 else
                "this run got within 1e-6 only in its last generations. ")
-            + "The paper's settings are no guarantee of the optimum: an earlier prototype "
-            "ended 0.5-5.6 % above it after 20,000 generations, and early generations are "
-            "far off (see the checkpoints), while the improved variant gets to 1e-6 in "
-            "well under a second.")
+            + "The paper's settings are no guarantee of the optimum: the issue's prototype "
+            "(not this bench) ended 0.5-5.6 % above it after 20,000 generations, and early "
+            "generations are far off (see the checkpoints); the improved variant's time to "
+            "1e-6 is in the convergence table above.")
         say()
 
     say("## Same problem in other libraries (thrust, population 2,000)")
