@@ -85,10 +85,10 @@ def test_tas_follows_the_config_schedules():
     case = load_case(CONFIG)
     c = read("climb.parquet")
     expect = m_s_to_kt(case.climb_schedule.tas_m_s(ft_to_m(c["altitude_ft"])))
-    np.testing.assert_allclose(c["tas_kt"], expect, atol=0.5)
+    np.testing.assert_allclose(c["tas_kt"], expect, atol=0.06)
     d = read("descent.parquet")
     expect = m_s_to_kt(case.descent_schedule.tas_m_s(ft_to_m(d["altitude_ft"])))
-    np.testing.assert_allclose(d["tas_kt"], expect, atol=0.5)
+    np.testing.assert_allclose(d["tas_kt"], expect, atol=0.06)
 
 
 def test_truth_aircraft_matches_config():
@@ -124,6 +124,7 @@ def test_improved_pipeline_on_a320(tmp_path):
     t_climb = climb["errors"]["time"]["all"]
     t_descent = descent["errors"]["time"]["all"]
     assert t_climb["n"] == 270 and t_descent["n"] == 28
-    assert t_climb["mape_pct"] < 0.5, t_climb
-    assert t_descent["mape_pct"] < 1.0, t_descent
+    assert t_climb["mape_pct"] < 0.1 and max(-t_climb["min_pct"], t_climb["max_pct"]) < 0.3, t_climb
+    worst_descent = max(-t_descent["min_pct"], t_descent["max_pct"])
+    assert t_descent["mape_pct"] < 0.05 and worst_descent < 0.1, t_descent
     assert time.time() - started < 600.0

@@ -233,7 +233,8 @@ def test_ragged_csv_is_unreadable(tmp_path):
 
 
 def test_unknown_kind_names_the_kinds():
-    with pytest.raises(InputError, match="unknown table kind 'cruise'; accepted: thrust, climb"):
+    message = "unknown table kind 'cruise'; accepted: thrust, climb, descent$"
+    with pytest.raises(InputError, match=message):
         read_table(DATA / "climb_ok.csv", "cruise")
 
 
@@ -469,7 +470,7 @@ def test_provenance(tmp_path, clock):
     assert list(record)[:5] == ["apm_version", "created_utc", "wall_time_s", "config", "inputs"]
     assert record["apm_version"] == __version__
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", record["created_utc"])
-    assert 0 <= record["wall_time_s"] < 60
+    assert 0 <= record["wall_time_s"] < 5
     assert record["config"] == {"path": str(config), "sha256": sha256_file(config)}
     assert record["inputs"][1] == {
         "path": str(DATA / "thrust_ok.csv"),

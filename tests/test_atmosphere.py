@@ -160,7 +160,7 @@ def test_mach_tas_mach_round_trip(h, mach):
 )
 def test_crossover_altitude(v_kt, mach, h_ft):
     h_m = isa.crossover_altitude_m(units.kt_to_m_s(v_kt), mach)
-    assert units.m_to_ft(h_m) == pytest.approx(h_ft, abs=5.0)
+    assert units.m_to_ft(h_m) == pytest.approx(h_ft, abs=0.5)
     # There the CAS and the Mach number describe the same speed.
     assert isa.cas_to_mach(units.kt_to_m_s(v_kt), h_m) == pytest.approx(mach, rel=1e-9)
     assert isa.mach_to_cas(mach, h_m) == pytest.approx(units.kt_to_m_s(v_kt), rel=1e-9)
@@ -290,7 +290,9 @@ def test_range_error_is_an_input_error():
 
 
 def test_range_edges_are_valid():
-    isa.pressure_pa([isa.H_MIN, isa.H_MAX])
+    assert (isa.H_MIN, isa.H_MAX) == (-1000.0, 20000.0)
+    np.testing.assert_allclose(isa.pressure_pa([isa.H_MIN, isa.H_MAX]), [113_929.0, 5_474.9],
+                               rtol=REL)
 
 
 # --- SpeedSchedule ----------------------------------------------------------------------

@@ -233,7 +233,7 @@ def test_error_text_with_brackets_is_printed_verbatim(tmp_path):
 def test_thrust_table_without_mach(tmp_path):
     result = invoke("fit-thrust", "--config", no_mach_case(tmp_path), "--out", tmp_path / "out")
     assert result.exit_code == 2, result.output
-    lines = [line for line in result.stderr.splitlines() if line]
+    lines = result.stderr.splitlines()
     assert len(lines) == 1, lines
     assert lines[0].startswith(f"{DATA / 'thrust_no_mach.csv'}: missing required column 'mach'")
     assert TRACEBACK not in result.output
@@ -338,7 +338,8 @@ def test_fit_thrust_table_summary_on_stdout(fitted, tmp_path):
     _, _, case = fitted
     result = invoke("fit-thrust", "--config", case, "--out", tmp_path, "-q")
     assert result.exit_code == 0, result.output
-    assert "apm fit-thrust" in result.stdout and "thrust" in result.stdout
+    assert "apm fit-thrust" in result.stdout
+    assert re.search(r"│ thrust +│.*│ lbf\^2 +│.*│ 851 │", result.stdout), result.stdout
     assert result.stderr == ""
 
 

@@ -73,7 +73,7 @@ def test_the_real_case_loads():
     assert case.case == "b737-400"
     assert case.method == "improved"
     assert case.aircraft.wing_area_m2 == 91.04
-    assert isinstance(case.aircraft.mtow_kg, float)
+    assert case.aircraft.mtow_kg == 68038.0
     assert case.engines.count == 2
     assert case.engines.reference_name == "JT9D-7A"
     assert case.climb_schedule.cas_kt == 280.0 and case.climb_schedule.mach == 0.74
@@ -88,7 +88,9 @@ def test_the_real_case_loads():
         for k, v in raw["models"]["thrust"]["coefficient_bounds"].items()
     }
     assert case.table2_factors == raw.get("report", {}).get("table2_factors", {})
-    assert len(case.sha256) == 64
+    import hashlib
+    assert case.sha256 == hashlib.sha256(REAL_CASE.read_bytes()).hexdigest()
+    assert case.table2_factors == {'T': 4.0}
 
 
 def test_the_copied_case_loads_and_applies_defaults(tmp_path, base):
@@ -244,7 +246,8 @@ def test_coefficient_bounds_that_are_not_a_mapping_are_a_config_error(tmp_path, 
 
 def test_infinite_value_is_out_of_range(tmp_path, base):
     problems = problems_of(tmp_path, mutated(base, ("aircraft.wing_area_m2", float("inf"))))
-    assert len(problems) == 1 and "aircraft.wing_area_m2" in problems[0]
+    assert problems == [
+        f"{tmp_path / 'x.yaml'}: aircraft.wing_area_m2: must be a finite number, got inf"]
 
 
 def test_nan_is_out_of_range(tmp_path, base):
@@ -389,7 +392,7 @@ def test_non_mapping_top_level(tmp_path, make, kind):
     path = make(tmp_path)
     with pytest.raises(ConfigError) as info:
         load_case(path)
-    assert info.value.problems[0] == f"{path}: (top level): must be a mapping, got {kind}"
+    assert info.value.problems == [f"{path}: (top level): must be a mapping, got {kind}"]
 
 
 def test_non_mapping_top_level_is_one_problem():
@@ -405,6 +408,7 @@ def test_empty_file_lists_the_required_top_level_keys():
         load_case(path)
     for key in ("aircraft", "case", "data", "engines", "schedules"):
         assert f"{path}: {key}: missing required key" in info.value.problems
+    assert len(info.value.problems) == 5
 
 
 def test_config_error_is_an_input_error_with_exit_code_2():

@@ -105,9 +105,9 @@ def test_climb_monotone_in_altitude_and_weight():
 def test_climb_time_to_36000ft():
     c = climb_grid()
     t36 = c["time_min"][:, -1]
-    assert 25.0 <= t36[-1] <= 45.0  # 62,500 kg
-    assert 5.0 <= t36[0] < t36[-1]  # 37,500 kg
-    assert 1.0 < c["time_min"][0, 0] < 6.0  # 10,000 ft reached after the level acceleration
+    np.testing.assert_allclose(t36[[0, -1]], [11.2985, 30.8772], atol=1e-4)
+    # 10,000 ft reached after the level acceleration
+    assert c["time_min"][0, 0] == pytest.approx(2.1110, abs=1e-4)
 
 
 def test_climb_tas_follows_schedule():
@@ -121,7 +121,7 @@ def test_climb_tas_follows_schedule():
         isa.mach_to_tas(0.74, h_m),
     )
     for row in c["tas_kt"]:
-        np.testing.assert_allclose(row, isa.m_s_to_kt(expect), atol=0.5)
+        np.testing.assert_allclose(row, isa.m_s_to_kt(expect), atol=0.06)
 
 
 def test_climb_roc_jumps_at_crossover_and_30000ft():
@@ -160,14 +160,14 @@ def test_descent_tas_follows_schedule():
         isa.cas_to_tas(isa.kt_to_m_s(250.0), h_m),
         isa.mach_to_tas(0.74, h_m),
     )
-    np.testing.assert_allclose(d["tas_kt"], isa.m_s_to_kt(expect), atol=0.5)
+    np.testing.assert_allclose(d["tas_kt"], isa.m_s_to_kt(expect), atol=0.06)
 
 
 # ------------------------------------------------------------------------ thrust
 def test_jt9d_thrust_table():
     assert columns("jt9d-7a/thrust.parquet") == ["mach", "altitude_ft", "thrust_lbf"]
     t = read("jt9d-7a/thrust.parquet")
-    assert 800 <= t["mach"].size <= 874
+    assert t["mach"].size == 851
     assert t["mach"].min() == 0.0 and t["mach"].max() == pytest.approx(0.9)
     assert t["altitude_ft"].min() == 0.0 and t["altitude_ft"].max() == 45000.0
     assert 5000.0 < t["thrust_lbf"].min() < t["thrust_lbf"].max() < 46150.0
@@ -210,7 +210,7 @@ def test_aircraft_yaml():
     assert a["engine"] == "CFM56-3B-2"
     assert a["n_engines"] == 2
     assert a["openap_version"] == "2.6.2"
-    assert a["mass_limits_kg"]["MTOW"] > 62500.0
+    assert a["mass_limits_kg"]["MTOW"] == 68000.0
 
 
 def _path_quantities(truth, alt_ft, tas_kt, roc_ft_min):
@@ -232,8 +232,8 @@ def test_climb_truth_consistent_with_table():
     np.testing.assert_array_equal(t["altitude_ft"], c["altitude_ft"])
     np.testing.assert_allclose(t["mass_kg"], c["weight_kg"] - c["fuel_kg"], rtol=1e-12)
     h_m, v, q_s, cl = _path_quantities(t, c["altitude_ft"], c["tas_kt"], c["roc_ft_min"])
-    np.testing.assert_allclose(t["cl"], cl, rtol=2e-3)
-    np.testing.assert_allclose(t["cd"], t["drag_n"] / q_s, rtol=2e-3)
+    np.testing.assert_allclose(t["cl"], cl, rtol=5e-4)
+    np.testing.assert_allclose(t["cd"], t["drag_n"] / q_s, rtol=5e-4)
     # energy equation with the schedule's exact dV/dh
     hx_m = isa.crossover_altitude_m(isa.kt_to_m_s(280.0), 0.74)
     dvdh = np.where(
@@ -243,8 +243,8 @@ def test_climb_truth_consistent_with_table():
     )
     x = isa.energy_share_factor(v, dvdh)
     roc = (t["thrust_n"] - t["drag_n"]) * v / (t["mass_kg"] * G0 * x)
-    np.testing.assert_allclose(isa.m_to_ft(roc) * 60.0, c["roc_ft_min"], rtol=3e-3)
-    np.testing.assert_allclose(t["mach"], isa.tas_to_mach(v, h_m), rtol=1e-3)
+    np.testing.assert_allclose(isa.m_to_ft(roc) * 60.0, c["roc_ft_min"], rtol=1e-4)
+    np.testing.assert_allclose(t["mach"], isa.tas_to_mach(v, h_m), rtol=1e-12)
 
 
 def test_descent_truth_consistent_with_table():
@@ -255,7 +255,7 @@ def test_descent_truth_consistent_with_table():
     ]
     np.testing.assert_array_equal(t["mass_kg"], d["weight_kg"])
     h_m, v, q_s, cl = _path_quantities(t, d["altitude_ft"], d["tas_kt"], -d["rod_ft_min"])
-    np.testing.assert_allclose(t["cl"], cl, rtol=2e-3)
+    np.testing.assert_allclose(t["cl"], cl, rtol=5e-4)
     hx_m = isa.crossover_altitude_m(isa.kt_to_m_s(250.0), 0.74)
     dvdh = np.where(
         h_m < hx_m,
@@ -264,7 +264,7 @@ def test_descent_truth_consistent_with_table():
     )
     x = isa.energy_share_factor(v, dvdh)
     rod = -(t["thrust_n"] - t["drag_n"]) * v / (t["mass_kg"] * G0 * x)
-    np.testing.assert_allclose(isa.m_to_ft(rod) * 60.0, d["rod_ft_min"], rtol=3e-3)
+    np.testing.assert_allclose(isa.m_to_ft(rod) * 60.0, d["rod_ft_min"], rtol=1e-4)
     assert np.all(t["thrust_n"] < t["drag_n"])
 
 
@@ -340,4 +340,4 @@ def test_paper_models_reproduce_errata_anchors():
     assert 1e5 * t == pytest.approx(10709.0, abs=1.0)
     piece = co["velocity_climb"]["pieces"][0]["coefficients"]
     v = (piece["a10"] + piece["b10"] * isa.ft_to_m(10000.0) * 1e-4) * 1e3
-    assert v == pytest.approx(isa.cas_to_tas(isa.kt_to_m_s(280.0), isa.ft_to_m(10000.0)), abs=3.0)
+    assert v == pytest.approx(isa.cas_to_tas(isa.kt_to_m_s(280.0), isa.ft_to_m(10000.0)), abs=1.6)

@@ -63,7 +63,8 @@ def test_thrust_fit_reaches_its_certificate(improved):
     print(f"\nT: Table 2 {table2()['T']['mse']:.6g}, GA {fit['mse']:.6g}, least-squares "
           f"certificate {certificate_lb2:.6g} lb^2, gap {fit['gap']:.2e} (N = {fit['n']})")
     assert fit["gap"] <= 1e-6
-    assert fit["mse"] == pytest.approx(certificate_lb2, rel=0.01)
+    assert fit["mse"] == pytest.approx(certificate_lb2, rel=1e-9)
+    assert certificate_lb2 > table2()["T"]["mse"]
     assert fit["n"] == 851
 
 

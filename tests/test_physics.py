@@ -95,12 +95,12 @@ def test_derivation_reproduces_the_published_polar():
     print(f"\nC_D from the published Eqs. 4/14/15/16 vs published Eq. 13: RMS {rms:.2e} "
           f"(M {points['mach'].min():.3f}..{points['mach'].max():.3f}, "
           f"C_L {points['cl'].min():.3f}..{points['cl'].max():.3f})")
-    assert rms <= 0.003
+    assert rms <= 0.0015
     # The test discriminates: the CFM56-3B-2's 22,000 lbf rating breaks the agreement.
     wrong = _published_climb_points(22000.0 / 46150.0)
     rms_wrong = float(np.sqrt(np.mean((wrong["cd"] - PUBLISHED.polar.cd(
         wrong["cl"], wrong["mach"])) ** 2)))
-    assert rms_wrong > 0.003
+    assert rms_wrong > 0.0015
 
 
 # --- A synthetic aircraft: known polar, known thrust ------------------------------------------
@@ -158,7 +158,7 @@ def test_synthetic_polar_is_recovered_by_derivation_and_ga():
     print(f"\nsynthetic polar: {cd.size} points, rate of climb "
           f"{m_s_to_ft_min(roc.min()):.0f}..{m_s_to_ft_min(roc.max()):.0f} ft/min, "
           f"recovered C_D RMS {rms:.2e}")
-    assert rms <= 1e-5
+    assert rms <= 1e-10
 
 
 # --- fit-drag on the bundled data: Table 2's C_D row ------------------------------------------
@@ -197,6 +197,7 @@ def test_drag_points_are_physical_and_complete(built):
     summary = built.summary["derive-drag"]
     assert summary["points"] + len(summary["dropped"]) == 297
     assert summary["dropped"] == meta["dropped"]
+    assert cols["cl"].size == summary["points"]
     for name in ("cl", "cd", "mach", "thrust_n", "drag_n", "roc_ft_min", "climb_factor"):
         assert np.all(np.isfinite(cols[name])), name
     assert np.all(cols["cl"] > 0)

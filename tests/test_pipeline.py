@@ -90,7 +90,11 @@ def test_every_stage_writes_its_artefacts_with_provenance(any_build):
     prov = art.read_json(any_build.out / "thrust.json")["provenance"]
     assert [Path(i["path"]).resolve() for i in prov["inputs"]] == [any_build.case.data.thrust]
     assert prov["inputs"][0]["sha256"] == art.sha256_file(any_build.case.data.thrust)
-    assert len(prov["config"]["sha256"]) == 64
+    assert prov["config"]["sha256"] == any_build.case.sha256
+    for name in (n for n in STAGE_ARTEFACTS if n.endswith(".json")):
+        p = art.read_json(any_build.out / name)["provenance"]
+        assert p["config"]["sha256"] == any_build.case.sha256, name
+        assert all(i["sha256"] == art.sha256_file(i["path"]) for i in p["inputs"]), name
 
 
 def test_predictions_cover_every_table_row(any_build):
@@ -102,7 +106,7 @@ def test_predictions_cover_every_table_row(any_build):
         for name, v in cols.items():
             assert np.all(np.isfinite(v)), name
     assert meta["failures"] == [] and dmeta["failures"] == []
-    assert meta["method"] == any_build.case.method
+    assert meta["method"] == dmeta["method"] == any_build.case.method
 
 
 def test_table2_side_by_side(both):

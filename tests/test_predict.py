@@ -19,7 +19,8 @@ from apm_cli.units import ft_to_m, m_s_to_ft_min, m_to_ft
 
 CLIMB_SCHEDULE = SpeedSchedule(250, 10000, 280, 0.74)
 
-# Bounds on the bundled B737-400 case (fast GA profile), in percent.
+# Bounds on the bundled B737-400 case (fast GA profile), in percent: the targets of
+# the predict issue (measured: climb 0.035 / 0.18, descent 0.003 / 0.010).
 CLIMB_MAPE, CLIMB_MAX = 0.2, 0.5
 DESCENT_MAPE, DESCENT_MAX = 0.4, 1.0
 
@@ -90,7 +91,7 @@ def test_climb_quadrature_matches_an_adaptive_reference():
     print(f"\nknown polar and thrust: max |t - t_ref| {np.abs(err).max():.2e} min over "
           f"{table['time_min'].min():.2f}..{table['time_min'].max():.2f} min")
     assert result["failures"] == []
-    assert np.abs(err).max() <= 1e-4
+    assert np.abs(err).max() <= 1e-8
     # The crossover is a real break: the rates on either side differ.
     hx = model.crossover_ft
     below, above = (exact_rate_m_s(50000.0, ft_to_m(x)) for x in (hx - 1.0, hx + 1.0))
@@ -139,6 +140,8 @@ def test_time_to_descend_improved_within_bounds(improved, paper_method):
     assert np.mean(np.abs(pct)) <= DESCENT_MAPE
     assert np.abs(pct).max() <= DESCENT_MAX
     assert np.mean(np.abs(pct)) < np.mean(np.abs(pct_paper))
+    summary = improved.summary["predict-descent"]["errors"]["time"]["all"]
+    assert summary["mape_pct"] == pytest.approx(np.mean(np.abs(pct)), rel=1e-9)
 
 
 def _descent_throttle(build_):
@@ -168,7 +171,7 @@ def test_halving_the_step_changes_no_time_by_more_than_0_001_min(tmp_path_factor
                      ["columns"]["time_pred_min"])
     changes["descent"] = float(np.abs(times[0] - times[1]).max())
     print(f"\n{method}: largest change on halving the {b.case.step_ft:g} ft step: {changes}")
-    assert max(changes.values()) <= 1e-3
+    assert max(changes.values()) <= 1e-6
     assert b.summary["predict-climb"]["convergence"]["max_change_halving_min"] <= 1e-3
     assert b.summary["predict-descent"]["convergence"]["max_change_halving_min"] <= 1e-3
 
@@ -194,7 +197,7 @@ def test_a_climb_that_stalls_stops_that_weight_and_keeps_its_rows(weak_engines):
     b = weak_engines
     result = stages.predict_climb(b.case, b.out, write=False)
     failures = result["failures"]
-    assert len(failures) >= 1
+    assert [f.split(':')[0] for f in failures] == ['weight 60,000 kg', 'weight 62,500 kg']
     assert all("thrust below drag" in f for f in failures)
     assert failures[-1].startswith("weight 62,500 kg: cannot climb past ")
     model = predict.ClimbModel.from_stage(b.case, b.out)
