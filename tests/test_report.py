@@ -116,9 +116,14 @@ def test_table2_rows_follow_section_6(built):
     drag = read_json(out / "drag.json")
     assert rows["T"]["mse"] == thrust["mse"] and rows["T"]["unit"] == "lbf^2"
     assert rows["C_D"]["mse"] == drag["polars"][drag["selected"]]["metrics"]["mse"]
-    assert rows["h_climb"]["mse"] == read_json(out / "altitude_climb.json")["metrics"]["mse"]
-    assert rows["V_descent"]["mse"] == read_json(out / "velocity_descent.json")["metrics"]["mse"]
+    for row, artefact in (("h_climb", "altitude_climb"), ("h_descent", "altitude_descent"),
+                          ("V_climb", "velocity_climb"), ("V_descent", "velocity_descent")):
+        metrics = read_json(out / f"{artefact}.json")["metrics"]
+        assert rows[row]["mse"] == metrics["mse"], row
+        assert rows[row]["n"] == metrics["n"] and rows[row]["interval"] == metrics["interval"]
+    assert rows["T"]["n"] == thrust["n"] and rows["T"]["interval"] == thrust["interval"]
     assert rows["time_to_climb"]["mse"] == climb["time"]["all"]["mse"]
+    assert rows["time_to_descent"]["mse"] == descent["time"]["all"]["mse"]
     assert rows["time_to_descent"]["unit"] == "min^2"
     assert rows["dhdt_climb"]["mse"] == climb["rate_vs_derivation"]["all"]["mse"]
     assert rows["dhdt_descent"]["mse"] == descent["rate_vs_derivation"]["all"]["mse"]
