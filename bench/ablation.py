@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from apm_cli import artefacts as art
 from apm_cli import stages
@@ -83,7 +84,7 @@ def main() -> None:
         f"# Ablation of the improved method: {case.case}",
         "",
         f"`python bench/ablation.py --config {args.config}` (fast GA profile), "
-        f"{datetime.date.today().isoformat()}, {platform.processor() or platform.machine()}, "
+        f"{datetime.date.today().isoformat()}, {cpu_model()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}.",
         "",
         "Time to climb / to descend errors against the table; C_D MSE of the selected polar "

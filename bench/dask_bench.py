@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from apm_cli import artefacts as art
 from apm_cli.ga import executors, fit_linear, load_profile
@@ -38,16 +39,6 @@ from apm_cli.models.thrust import DEFAULT_SCALES, thrust_design
 ROOT = Path(__file__).resolve().parents[1]
 FULL_GENERATIONS, FULL_RUNS = 20_000, 50
 PROJECT_WORKERS = (1, 2, 4, 8, 16, 25, 50)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def thrust_problem():

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from apm_cli.ga import GASettings, certificate, load_profile, minimize, quadratic_form
 from apm_cli.ga.problems import drag_like, thrust_design, thrust_like
@@ -225,14 +226,7 @@ def bench_de(problem, max_generations):
 
 
 def machine():
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import os
 
     import scipy

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _machine import cpu_model
 
 from apm_cli import artefacts as art
 from apm_cli import predict, stages
@@ -32,16 +33,6 @@ from apm_cli.config import load_case
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 0.5
 NEEDED = ("thrust.json", "altitude_climb.json", "velocity_climb.json", "drag.json")
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def has_build(folder: Path) -> bool:
