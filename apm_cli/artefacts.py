@@ -235,7 +235,8 @@ def read_table(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
 
 
 def _read_arrow_table(path: Path) -> pa.Table:
-    """Read the file into an Arrow table; CSV cells stay text, parsed later."""
+    """Read the file into an Arrow table; CSV cells stay text, parsed later. The bytes
+    are read once (:func:`input_bytes`), so the table and its recorded sha256 agree."""
     suffix = path.suffix.lower()
     if suffix not in TABLE_SUFFIXES:
         raise InputError(
@@ -246,15 +247,22 @@ def _read_arrow_table(path: Path) -> pa.Table:
         raise InputError(f"{path} not found; check the data path in the config")
     if not path.is_file():
         raise InputError(f"{path} is not a file; give the path of a {suffix} table")
+    data = input_bytes(path)
     try:
         if suffix == ".parquet":
-            return pq.read_table(path)
+            buffer = pa.BufferReader(data)
+            names = pq.ParquetFile(buffer).schema_arrow.names
+            twice = next((n for i, n in enumerate(names) if n in names[:i]), None)
+            if twice is not None:
+                raise InputError(f"{path}: column {twice!r} appears more than once; keep one")
+            return pq.read_table(pa.BufferReader(data))
+        data = _csv_text(path, data)
         # Read every cell as text so that a bad cell is reported by its row
         # rather than silently turning a column into strings or nulls.
-        with pa_csv.open_csv(path) as reader:
+        with pa_csv.open_csv(pa.BufferReader(data)) as reader:
             names = reader.schema.names
         return pa_csv.read_csv(
-            path,
+            pa.BufferReader(data),
             convert_options=pa_csv.ConvertOptions(
                 column_types={n: pa.string() for n in names}, strings_can_be_null=False
             ),
@@ -262,6 +270,42 @@ def _read_arrow_table(path: Path) -> pa.Table:
     except (pa.ArrowException, OSError, ValueError) as exc:
         kind = "Parquet" if suffix == ".parquet" else "CSV"
         raise InputError(f"{path}: not a readable {kind} file ({_arrow_reason(exc)})") from exc
+
+
+_CSV_EXPECTED = "apm reads UTF-8 CSV with ',' between fields and '.' for decimals"
+
+
+def _csv_text(path: Path, data: bytes) -> bytes:
+    """The CSV's bytes as the reader wants them: a UTF-8 byte-order mark and Excel's
+    ``sep=,`` first line dropped; another encoding, separator or decimal comma refused
+    with what was found."""
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")) or data[:200].count(b"\x00") > 2:
+        raise InputError(f"{path}: UTF-16 text; {_CSV_EXPECTED} (save it as 'CSV UTF-8')")
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise InputError(f"{path}: line {line}: byte 0x{data[exc.start]:02x} is not UTF-8 "
+                         f"(Latin-1 or Windows-1252 text?); {_CSV_EXPECTED} (save it as "
+                         "'CSV UTF-8')") from None
+    first, _, rest = text.partition("\n")
+    sep = re.fullmatch(r"\s*sep=(.)\s*", first)
+    if sep:
+        if sep.group(1) != ",":
+            raise InputError(f"{path}: line 1: sep={sep.group(1)} (fields separated by "
+                             f"{sep.group(1)!r}); {_CSV_EXPECTED}")
+        text, first = rest, rest.partition("\n")[0]
+    if ";" in first and "," not in first:
+        raise InputError(f"{path}: line 1: fields separated by ';' (a spreadsheet's export "
+                         f"with decimal commas?); {_CSV_EXPECTED}")
+    width = first.count(",")
+    for i, line in enumerate(text.splitlines()[1:], start=1):
+        if line.strip() and line.count(",") > width and re.search(r"\d,\d", line):
+            raise InputError(f"{path}: row {i}: {line.count(',') + 1} fields under a header "
+                             f"of {width + 1} (decimal commas, e.g. 1,5?); {_CSV_EXPECTED}")
+    return text.encode("utf-8")
 
 
 def _arrow_reason(exc: BaseException) -> str:
@@ -357,7 +401,8 @@ def _to_float64(name: str, column: str, data: pa.ChunkedArray) -> np.ndarray:
     if data.null_count:
         row = next(i for i, v in enumerate(data.is_null().to_pylist()) if v)
         _raise_missing(name, column, row)
-    values = data.cast(pa.float64()).to_numpy().astype(np.float64, copy=True)
+    # unsafe: a uint64 beyond 2^53 becomes its nearest float (checked for range later)
+    values = data.cast(pa.float64(), safe=False).to_numpy().astype(np.float64, copy=True)
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
         row = int(bad[0])
@@ -453,8 +498,61 @@ def _check_increasing(
 # --------------------------------------------------------------------------
 
 
+# Inside :func:`input_snapshot` (one stage run) every input file is read once: the
+# table a stage fits, the sha256 in its lineage and the one in its provenance are
+# of the same bytes, even when the file is overwritten while the stage runs.
+_SNAPSHOT: contextvars.ContextVar[dict | None] = contextvars.ContextVar(
+    "apm_input_snapshot", default=None)
+
+
+@contextlib.contextmanager
+def input_snapshot(known: Mapping[str | os.PathLike, str] | None = None) -> Iterator[None]:
+    """Read each input file once in the block; ``known``: sha256 of files already read
+    (the case file, hashed by its loader)."""
+    snap = {_snapshot_key(p): (sha, None) for p, sha in (known or {}).items()}
+    token = _SNAPSHOT.set(snap)
+    try:
+        yield
+    finally:
+        _SNAPSHOT.reset(token)
+
+
+def _snapshot_key(path) -> str:
+    return os.path.realpath(path)
+
+
+def input_bytes(path: str | os.PathLike) -> bytes:
+    """The bytes of an input file: read now, or those read earlier in the open
+    :func:`input_snapshot` (whose sha256 :func:`sha256_file` then gives)."""
+    snap = _SNAPSHOT.get()
+    key = _snapshot_key(path)
+    if snap is not None and snap.get(key, (None, None))[1] is not None:
+        return snap[key][1]
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{path} not found; check the data path in the config") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if snap is not None:
+        snap[key] = (hashlib.sha256(data).hexdigest(), data)
+    return data
+
+
+def input_sha256(path: str | os.PathLike) -> str:
+    """sha256 of an input file, read into the open :func:`input_snapshot` if any."""
+    data = input_bytes(path)
+    snap = _SNAPSHOT.get()
+    return snap[_snapshot_key(path)][0] if snap is not None else hashlib.sha256(data).hexdigest()
+
+
 def sha256_file(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file's bytes."""
+    """Hex sha256 of a file's bytes (of those read, for a file of the open
+    :func:`input_snapshot`)."""
+    snap = _SNAPSHOT.get()
+    if snap is not None and _snapshot_key(path) in snap:
+        return snap[_snapshot_key(path)][0]
     digest = hashlib.sha256()
     try:
         with open(path, "rb") as fh:
@@ -788,6 +886,12 @@ def stage_outputs(out: str | os.PathLike, stage: str,
     writes nothing changes nothing.
     """
     out = Path(out)
+    with out_lock(out), _stage_outputs(out, stage, record) as tx:
+        yield tx
+
+
+@contextlib.contextmanager
+def _stage_outputs(out: Path, stage: str, record: dict | None) -> Iterator[StageOutputs]:
     try:
         out.mkdir(parents=True, exist_ok=True)
         recover(out)
@@ -837,9 +941,42 @@ def _commit(tx: StageOutputs) -> None:
     _roll_forward(committed)
 
 
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._ -]{0,199}")  # a file directly in out
+_STAGE_NAME = re.compile(r"[a-z][a-z0-9-]{0,39}")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def manifest_problem(obj: Any, stage: str | None = None) -> str | None:
+    """What makes ``obj`` not a stage manifest this version wrote, or None. A manifest
+    is input like any other: every name in it must be a plain file name of its output
+    folder (no folder part, no ``..``), so acting on it never touches another path."""
+    if not isinstance(obj, dict):
+        return f"expected a JSON object, found {type(obj).__name__}"
+    name = obj.get("stage")
+    if not isinstance(name, str) or not _STAGE_NAME.fullmatch(name):
+        return f"stage: must be a stage name, got {str(name)[:40]!r}"
+    if stage is not None and name != stage:
+        return f"stage: {name!r} where {stage!r} is expected"
+    for key, shas in (("files", True), ("read", True), ("removed", False)):
+        value = obj.get(key, {} if shas else [])
+        if key == "files" and value == {}:
+            return "files: missing or empty (the files of the set and their sha256)"
+        if not isinstance(value, dict if shas else list):
+            return f"{key}: must be {'an object' if shas else 'a list'}, got {type(value).__name__}"
+        for n in value:
+            if not isinstance(n, str) or not _PLAIN_NAME.fullmatch(n) or n.startswith(".apm"):
+                return f"{key}: {str(n)[:40]!r} is not the name of a file of the output folder"
+            if shas and not (isinstance(value[n], str) and _SHA256.fullmatch(value[n])):
+                return f"{key}.{n}: must be a sha256 (64 hex digits)"
+    return None
+
+
 def _roll_forward(committed: Path) -> None:
-    """Move a committed set into place; safe to repeat, and to run concurrently."""
+    """Move a committed set into place; safe to repeat, and to run concurrently. A set
+    whose manifest is missing, damaged or not valid (:func:`manifest_problem`) is
+    dropped unread: the previous set stays, and nothing outside the set is touched."""
     out = committed.parent
+    stage = committed.name[len(COMMIT_PREFIX):].rpartition("-")[0]
     try:
         manifest = json.loads((committed / MANIFEST_NAME).read_text(encoding="utf-8"))
     except FileNotFoundError:  # already moved into place by someone else
@@ -849,16 +986,76 @@ def _roll_forward(committed: Path) -> None:
     except (OSError, ValueError):  # damaged beyond use: the previous set stays
         shutil.rmtree(committed, ignore_errors=True)
         return
+    if manifest_problem(manifest, stage) is not None:
+        shutil.rmtree(committed, ignore_errors=True)
+        return
     for name in manifest["files"]:
         with contextlib.suppress(FileNotFoundError):
             os.replace(committed / name, out / name)
     for name in manifest.get("removed", []):
-        with contextlib.suppress(FileNotFoundError):
+        with contextlib.suppress(FileNotFoundError, IsADirectoryError):
             os.unlink(out / name)
     with contextlib.suppress(FileNotFoundError):
-        os.replace(committed / MANIFEST_NAME, manifest_path(out, manifest["stage"]))
+        os.replace(committed / MANIFEST_NAME, manifest_path(out, stage))
     _fsync_dir(out)
     shutil.rmtree(committed, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------
+# One writer per output folder
+# --------------------------------------------------------------------------
+#
+# A command that writes into ``out`` holds an exclusive flock on the folder itself
+# (no lock file to leave behind; the OS releases it when the process dies, however it
+# dies). A second command refuses at once with one line instead of interleaving its
+# stages with the first one's. Re-entrant within a process (a command, then each of
+# its stages).
+
+_HELD: dict[tuple[int, int], list] = {}  # (st_dev, st_ino) -> [fd, depth]
+
+
+@contextlib.contextmanager
+def out_lock(out: str | os.PathLike) -> Iterator[None]:
+    """Hold the output folder ``out`` (created if needed) for this process; refuse with
+    an ``InputError`` when another process holds it."""
+    out = Path(out)
+    try:
+        import fcntl
+    except ImportError:  # no flock (Windows): no lock
+        yield
+        return
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as exc:
+        raise _write_error(out, exc) from exc
+    st = os.fstat(fd)
+    key = (st.st_dev, st.st_ino)
+    if key in _HELD:
+        os.close(fd)
+        _HELD[key][1] += 1
+    else:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise InputError(f"{out}: another apm command is writing into this folder; "
+                                 "wait for it to finish, or give another --out") from None
+            raise _write_error(out, exc) from exc
+        _HELD[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        held = _HELD[key]
+        held[1] -= 1
+        if held[1] == 0:
+            del _HELD[key]
+            os.close(held[0])  # releases the flock
+            if created:  # a command that wrote nothing leaves no folder behind
+                with contextlib.suppress(OSError):
+                    out.rmdir()
 
 
 def pid_alive(pid: int) -> bool:
@@ -899,16 +1096,21 @@ def recover(out: str | os.PathLike) -> None:
 
 
 def read_manifest(out: str | os.PathLike, stage: str) -> dict | None:
-    """The manifest of ``stage``'s last complete output set in ``out``, or None."""
+    """The manifest of ``stage``'s last complete output set in ``out``, or None (also
+    when it is damaged or not valid: the files it lists then count as unlisted, and
+    rerunning the stage replaces it)."""
     path = manifest_path(out, stage)
-    if not path.exists():
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
         return None
-    return read_json(path, stage)
+    return obj if manifest_problem(obj, stage) is None else None
 
 
 def manifests(out: str | os.PathLike) -> dict[str, dict]:
-    """Every stage manifest of ``out``, by stage name."""
+    """Every valid stage manifest of ``out``, by stage name."""
     folder = Path(out) / MANIFEST_DIR
     if not folder.is_dir():
         return {}
-    return {p.stem: read_json(p, p.stem) for p in sorted(folder.glob("*.json"))}
+    found = {p.stem: read_manifest(out, p.stem) for p in sorted(folder.glob("*.json"))}
+    return {k: v for k, v in found.items() if v is not None}

@@ -25,6 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from . import __version__, lineage
+from . import artefacts as art
 from .config import DRAG_MODELS, METHODS, load_case
 from .errors import ApmError, InputError, Terminated
 
@@ -161,6 +162,8 @@ class _Run:
                     )
                 self.case = dataclasses.replace(self.case, method=self.method)
             _check_writable(self.out)
+            self._lock = art.out_lock(self.out)  # one writing command per folder
+            self._lock.__enter__()
         except ApmError as exc:
             self._fail(exc)
         self._force.__enter__()
@@ -227,6 +230,8 @@ class _Run:
 
     def __exit__(self, exc_type, exc, tb):
         self._force.__exit__(None, None, None)
+        if getattr(self, "_lock", None) is not None:
+            self._lock.__exit__(None, None, None)
         forced = lineage.forced_uses()  # cleared either way; shown when they were used
         for message in forced if exc is None else []:
             err_console.print(f"[yellow]--force: used anyway: {escape(message)}[/yellow]",

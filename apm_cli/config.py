@@ -284,6 +284,17 @@ class _StrictLoader(yaml.SafeLoader):
                                f"{str(key)[:60]!r} (first at line {first}); keep one")
         return super().construct_mapping(node, deep)
 
+    def construct_yaml_int(self, node):
+        # a case value has a few digits; a huge one breaks float() or int() later
+        if len(node.value) > MAX_YAML_INT_CHARS:
+            raise _Refused(f"line {node.start_mark.line + 1}: an integer of {len(node.value)} "
+                           f"characters; no value here needs more than {MAX_YAML_INT_CHARS}")
+        return super().construct_yaml_int(node)
+
+
+MAX_YAML_INT_CHARS = 30
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _StrictLoader.construct_yaml_int)
+
 
 def _one_line(text: str) -> str:
     text = " ".join(str(text).split())
@@ -534,7 +545,9 @@ def load_case(path: str | Path) -> Case:
 
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: config file not found")
+        raise InputError(f"{path}: not a regular file (a device or a pipe); give the path "
+                         "of a case YAML file" if path.exists() and not path.is_dir() else
+                         f"{path}: config file not found")
     raw = load_yaml(path, "config file")
     r = _Reader(str(path))
     base = path.resolve().parent
@@ -548,8 +561,10 @@ def load_case(path: str | Path) -> Case:
 
     case_name = r.value(top, "case", "case", str, None,
                         lambda v: None if CASE_NAME.fullmatch(v) else
-                        "must be a plain name (letters, digits, '.', '_', '-', starting with a "
-                        "letter or digit): it names the build folder build/<case>/")
+                        ("must be at most 64 characters: it names the build folder build/<case>/"
+                         if len(v) > 64 and CASE_NAME.fullmatch(v[:64]) else
+                         "must be a plain name (letters, digits, '.', '_', '-', starting with a "
+                        "letter or digit): it names the build folder build/<case>/"))
     method = r.value(top, "method", "method", str, "improved", _one_of(METHODS))
 
     a = r.section(top.get("aircraft", _ABSENT), "aircraft",

@@ -86,10 +86,10 @@ def fingerprint(case: Case) -> dict[str, str]:
             parts[f"improved.{flag}"] = value
     fp = {k: (v if k in ALWAYS else _digest(v)) for k, v in parts.items()}
     for kind in ("thrust", "climb", "descent"):
-        fp[f"table.{kind}"] = art.sha256_file(getattr(case.data, kind))[:16]
+        fp[f"table.{kind}"] = art.input_sha256(getattr(case.data, kind))[:16]
     # The extra tables (phase, schedule, bytes): only the joint identification reads them.
     fp["table.training"] = _digest(
-        [[t.phase, d(t.schedule), art.sha256_file(t.table)] for t in case.data.training]
+        [[t.phase, d(t.schedule), art.input_sha256(t.table)] for t in case.data.training]
         if case.uses("joint_identification") else None)
     return fp
 
@@ -155,6 +155,9 @@ def check(case: Case | None, path: Path, produced_by: str | None = None) -> None
     art.recover(out)
     if not path.exists():
         return  # the reader reports the missing file with its remedy
+    if not path.is_file():
+        raise InputError(f"{path}: is not a file (a folder?); remove it and rerun "
+                         f"`apm {produced_by or 'the stage that makes it'}`")
     sha = art.sha256_file(path)
     for tx in art.open_stage_outputs():
         tx.record.setdefault("read", {})[name] = sha
@@ -176,7 +179,7 @@ def check(case: Case | None, path: Path, produced_by: str | None = None) -> None
                   f"{', '.join(changed)} changed since `apm {stage}` wrote it", produced_by)
         return
     stale = [n for n, s in manifest.get("read", {}).items()
-             if (out / n).exists() and art.sha256_file(out / n) != s]
+             if (out / n).is_file() and art.sha256_file(out / n) != s]
     if stale:
         _mismatch(path, f"made from an earlier {', '.join(sorted(stale))} than the one in "
                   f"{out}", stage)
@@ -192,14 +195,23 @@ def stage(name: str):
         @functools.wraps(fn)
         def run(case: Case, out, *args, **kwargs):
             tables = [k[6:] for k in STAGE_DEPENDS.get(name, ()) if k.startswith("table.")]
-            plausibility.check_tables(case, tables)  # before any work, and before staging
-            record = {"lineage": fingerprint(case)}
-            token = _CASE.set(case)
-            try:
-                with art.stage_outputs(Path(out), name, record):
-                    return fn(case, out, *args, **kwargs)
-            finally:
-                _CASE.reset(token)
+            # every input file read once: the tables fitted are the ones hashed
+            with art.input_snapshot({case.path: case.sha256} if case.sha256 else None):
+                plausibility.check_case(case)
+                # before any work and staging; what is accepted with a warning is in
+                # the manifest and the summary
+                warnings = plausibility.check_tables(case, tables)
+                record = {"lineage": fingerprint(case),
+                          **({"warnings": warnings} if warnings else {})}
+                token = _CASE.set(case)
+                try:
+                    with art.stage_outputs(Path(out), name, record):
+                        result = fn(case, out, *args, **kwargs)
+                finally:
+                    _CASE.reset(token)
+            if warnings and isinstance(result, dict):
+                result["warnings"] = [*warnings, *result.get("warnings", [])]
+            return result
         return run
 
     return wrap

@@ -82,13 +82,31 @@ def load_thrust(case: Case, out: Path):
     base = load_reference_thrust(case, out)
     if not case.uses("joint_identification"):
         return base
-    rec = load_identification(out)["thrust_correction"]
-    return phys.CorrectedThrust(base, tuple(rec["knots_ft"]), tuple(rec["values"]),
-                                rec["mach_slope"], rec["mach_ref"])
+    rec = load_identification(out)
+    with _model_from(out / "identification.json", "derive-drag"):
+        c = rec["thrust_correction"]
+        return phys.CorrectedThrust(base, tuple(c["knots_ft"]), tuple(c["values"]),
+                                    float(c["mach_slope"]), float(c["mach_ref"]))
 
 
 def load_identification(out: Path) -> dict:
-    return read_artefact(out, "identification.json", "derive-drag")
+    rec = read_artefact(out, "identification.json", "derive-drag")
+    with _model_from(out / "identification.json", "derive-drag"):  # what the users index
+        for key in ("idle_values", "idle_altitude_ft"):
+            _numbers(rec[key], key)
+        float(rec["idle_fraction"])
+        if "thrust_correction" in rec:
+            c = rec["thrust_correction"]
+            _numbers(c["knots_ft"], "thrust_correction.knots_ft")
+            _numbers(c["values"], "thrust_correction.values")
+            float(c["mach_slope"]), float(c["mach_ref"])
+    return rec
+
+
+def _numbers(value, key: str) -> None:
+    if not (isinstance(value, list) and value and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
+        raise ValueError(f"{key}: must be a list of numbers")
 
 
 def load_idle_throttle(out: Path):
@@ -96,7 +114,8 @@ def load_idle_throttle(out: Path):
     maximum climb thrust, piecewise linear in altitude), with its record."""
     rec = load_identification(out)
     values = tuple(rec["idle_values"])
-    sched = phys.IdleSchedule(tuple(rec["idle_altitude_ft"]), values)
+    with _model_from(out / "identification.json", "derive-drag"):
+        sched = phys.IdleSchedule(tuple(rec["idle_altitude_ft"]), values)
     return sched, {
         "model": "identified idle", "beta_t": float(rec["idle_fraction"]),
         "values": list(values), "altitude_ft": list(sched.altitude_ft),
@@ -135,19 +154,42 @@ def load_fuel(out: Path) -> fuelm.FuelModel | None:
     path = Path(out) / "fuel.json"
     if not path.exists():
         return None
-    return fuelm.FuelModel.from_record(read_artefact(out, path.name, "fit-fuel"))
+    rec = read_artefact(out, path.name, "fit-fuel")
+    with _model_from(path, "fit-fuel"):
+        return fuelm.FuelModel.from_record(rec)
+
+
+# The columns of the truth tables that apm uses (datasets/README.md)
+TRUTH_COLUMNS = {
+    "drag_polar": ("mach", "cl", "cd"),
+    "thrust": ("mach", "altitude_ft", "thrust_climb_n"),
+    "climb_weight": ("weight_kg", "altitude_ft", "mass_kg", "cl", "cd", "thrust_n", "mach"),
+    "descent_truth": ("altitude_ft", "mass_kg", "cl", "cd", "thrust_n", "mach"),
+}
 
 
 def load_truth(case: Case) -> dict | None:
     """The truth tables that generated the bundled data, when the case names them."""
     folder = case.data.truth
+    if folder is not None and folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder}: data.truth in {case.path} is a file; give the folder "
+                         "that holds drag_polar.parquet (or leave data.truth out)")
     if folder is None or not (folder / "drag_polar.parquet").exists():
         return None
     truth = {}
-    for name in ("drag_polar", "thrust", "climb_weight", "descent_truth"):
+    for name, needed in TRUTH_COLUMNS.items():
         p = folder / f"{name}.parquet"
         if p.exists():
-            truth[name] = art.read_parquet(p)[0]
+            cols = art.read_parquet(p)[0]
+            missing = [c for c in needed if c not in cols]
+            if missing:
+                raise InputError(f"{p}: missing column(s) {', '.join(missing)} of a truth "
+                                 f"{name} table; columns found: {', '.join(sorted(cols))[:200]}")
+            for c in needed:
+                v = cols[c]
+                if v.dtype.kind not in "iuf" or not np.all(np.isfinite(v.astype(float))):
+                    raise InputError(f"{p}: column {c!r}: every value must be a finite number")
+            truth[name] = cols
     return truth
 
 
