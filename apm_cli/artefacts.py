@@ -461,6 +461,14 @@ def _check_duplicates(
     first = int(np.argmin(later))
     row, previous = int(later[first]), int(earlier[first])
     key_text = ", ".join(f"{k} {values[k][row]:.15g}" for k in schema.key)
+    if schema.kind == "descent" and "weight_kg" in values and np.unique(
+            values["weight_kg"][np.isin(values["altitude_ft"], values["altitude_ft"][row])]
+    ).size > 1:  # the same altitude at two weights: several descents, or a climb table
+        raise InputError(
+            f"{name}: column 'altitude_ft', row {row + 1}: altitude {values['altitude_ft'][row]:.15g}"
+            f" ft again (row {previous + 1}) at another weight_kg; a descent table is one "
+            "descent, one row per altitude (a climb table, or several descents? give each "
+            "descent its own table, e.g. under data.training)")
     raise InputError(
         f"{name}: column {schema.key[-1]!r}, row {row + 1}: duplicate of row {previous + 1} "
         f"({key_text}); each ({', '.join(schema.key)}) may appear only once"
@@ -897,6 +905,12 @@ def _stage_outputs(out: Path, stage: str, record: dict | None) -> Iterator[Stage
         recover(out)
         staging = out / f"{STAGING_PREFIX}{stage}-{os.getpid()}-{secrets.token_hex(4)}"
         staging.mkdir()
+        # the commit renames the manifest into .apm: both must be on one filesystem
+        meta = out / MANIFEST_DIR
+        if meta.exists() and meta.stat().st_dev != staging.stat().st_dev:
+            staging.rmdir()
+            raise InputError(f"{meta}: on another filesystem than {out} (a link?); apm "
+                             f"commits by renaming into it: make {meta} a plain folder")
     except OSError as exc:
         raise _write_error(out, exc) from exc
     tx = StageOutputs(out, stage, staging, dict(record or {}))
@@ -1024,6 +1038,9 @@ def out_lock(out: str | os.PathLike) -> Iterator[None]:
     except ImportError:  # no flock (Windows): no lock
         yield
         return
+    if out.is_symlink() and not out.exists():
+        raise InputError(f"--out {out}: a symbolic link to {os.readlink(out)}, which does not "
+                         "exist; create that folder or give another --out")
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)

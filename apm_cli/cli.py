@@ -825,4 +825,6 @@ def main() -> None:
     """Console-script entry point. SIGTERM unwinds like Ctrl-C (so that staging
     folders and worker processes are cleaned up), then exits 143."""
     signal.signal(signal.SIGTERM, _terminate)
+    if hasattr(signal, "SIGHUP"):  # a closed terminal: clean up as for SIGTERM
+        signal.signal(signal.SIGHUP, _terminate)
     app(args=normalise_argv(sys.argv[1:]), prog_name="apm")

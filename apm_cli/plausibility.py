@@ -96,7 +96,7 @@ def check_case(case: Case) -> None:
                or ("; or is aircraft.mtow_kg in lb?"
                    if lo <= a.mtow_kg * 0.45359237 / a.wing_area_m2 <= hi else ""))
     lbf_units = [("kN", lambda v: v * 1000 / N_PER_LBF, "lbf"),
-                 ("N", lambda v: v / N_PER_LBF, "lbf"), ("daN", lambda v: v * 10 / N_PER_LBF, "lbf")]
+                 ("N", lambda v: v / N_PER_LBF, "lbf")]
     lo, hi = ENGINE_THRUST_LBF
     if not lo <= e.reference_takeoff_thrust_lbf <= hi:
         refuse("engines.reference_engine.takeoff_thrust_lbf",
