@@ -102,7 +102,7 @@ QUANTITIES: dict[str, Quantity] = {
         Quantity("time", "min", {"s": lambda x: x / S_PER_MIN}, nonnegative=True),
         Quantity("weight", "kg", {"lb": lambda x: x * KG_PER_LB}, nonnegative=True),
         Quantity("tas", "kt", {"m_s": lambda x: x / M_S_PER_KT}, nonnegative=True),
-        # Sign conventions for rates differ between manuals; no sign check.
+        # Any sign here; plausibility.py requires the tables' positive convention.
         Quantity("roc", "ft_min", {"m_s": lambda x: x / M_S_PER_FT_MIN}),
         Quantity("rod", "ft_min", {"m_s": lambda x: x / M_S_PER_FT_MIN}),
         Quantity("fuel", "kg", {"lb": lambda x: x * KG_PER_LB}, nonnegative=True),

@@ -278,6 +278,12 @@ def _feet(case: Case, path, t, schedule, rate_column: str, phase: str, groups,
     extra table of ``data.training`` named by ``key``, with its entry's schedule)."""
     h = t["altitude_ft"]
     _altitudes(path, h)
+    if case.method == "paper" and t["time_min"].min() <= 0:
+        i = int(np.argmin(t["time_min"]))
+        raise InputError(f"{path}: column 'time_min', at {h[i]:g} ft: time 0; the paper's "
+                         f"altitude model (Eq. {14 if phase == 'climb' else 17}) has ln t, so "
+                         "every time must be > 0 (start the table one level above the start, "
+                         "or use method: improved)")
     ratio = None
     if rate_column in t:
         rates = t[rate_column]

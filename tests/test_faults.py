@@ -520,3 +520,15 @@ def test_a_uint64_column_reads_as_its_nearest_float(tmp_path):
                              "altitude_ft": [0.0, 0.0],
                              "thrust_lbf": pa.array([2**64 - 1, 5], pa.uint64())}), path)
     assert sorted(art.read_table(path, "thrust")["thrust_lbf"].tolist()) == [5.0, 2.0**64]
+
+
+def test_paper_method_with_time_0_names_the_file(prebuilt, tmp_path):
+    kit = Kit(tmp_path, prebuilt)
+    case = kit.table("climb", lambda c: {**c, "time_min": [
+        0.0 if i == 0 else t for i, t in enumerate(c["time_min"])]})
+    out = tmp_path / "paper"
+    line = one_line(invoke("fit-altitude", "--config", case, "--out", out, "--method", "paper",
+                           "-q"))
+    assert line.startswith(f"{tmp_path / 'climb.parquet'}: column 'time_min', at 10000 ft: "
+                           "time 0; the paper's altitude model (Eq. 14) has ln t")
+    assert not out.exists()
