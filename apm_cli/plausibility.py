@@ -228,15 +228,36 @@ def _thrust(case: Case, path, t) -> None:
             f"engines.reference_engine.takeoff_thrust_lbf in {case.path}); give lbf per engine")
 
 
-def _weights(case: Case, path, w, phase: str) -> None:
+def check_start_masses(case: Case, weights, where: str) -> None:
+    """A scenario's start masses (None: from its reference table): each once, and one
+    this aircraft can have (the range of the tables' weights, below)."""
+    if weights is None:
+        return
+    w = np.asarray(weights, dtype=float)
+    twice = next((x for i, x in enumerate(w) if x in w[:i]), None)
+    if twice is not None:
+        raise InputError(f"{where}: start.weights_kg: {twice:.6g} kg is listed twice; list "
+                         "each start mass once")
+    lo, hi, floor, fraction = _weight_range(case)
+    bad = np.flatnonzero((w < lo) | (w > hi))
+    if bad.size:
+        raise InputError(f"{where}: start.weights_kg: {w[bad[0]]:.6g} kg is outside what a "
+                         f"{case.aircraft.name} can weigh ({lo:.6g} kg = {fraction:g} x {floor} "
+                         f".. {hi:.6g} kg = aircraft.mtow_kg in {case.path}); give kg")
+
+
+def _weight_range(case: Case) -> tuple[float, float, str, float]:
     a = case.aircraft
     if a.mzfw_kg is not None:
-        lo, floor = MIN_WEIGHT_FRACTION_OF_MZFW * a.mzfw_kg, "aircraft.mzfw_kg"
-        fraction = MIN_WEIGHT_FRACTION_OF_MZFW
-    else:
-        lo, floor = MIN_WEIGHT_FRACTION_OF_MTOW * a.mtow_kg, "aircraft.mtow_kg"
-        fraction = MIN_WEIGHT_FRACTION_OF_MTOW
-    hi = a.mtow_kg
+        return (MIN_WEIGHT_FRACTION_OF_MZFW * a.mzfw_kg, a.mtow_kg, "aircraft.mzfw_kg",
+                MIN_WEIGHT_FRACTION_OF_MZFW)
+    return (MIN_WEIGHT_FRACTION_OF_MTOW * a.mtow_kg, a.mtow_kg, "aircraft.mtow_kg",
+            MIN_WEIGHT_FRACTION_OF_MTOW)
+
+
+def _weights(case: Case, path, w, phase: str) -> None:
+    a = case.aircraft
+    lo, hi, floor, fraction = _weight_range(case)
     bad = np.flatnonzero((w < lo) | (w > hi))
     if bad.size:
         v = w[bad[0]]

@@ -44,7 +44,7 @@ import numpy as np
 from . import artefacts as art
 from . import atmosphere as isa
 from . import isa_deviation as dev
-from . import limits, predict, store
+from . import limits, plausibility, predict, store
 from .config import load_yaml
 from .errors import ConfigError, InputError
 from .models import physical as phys
@@ -57,7 +57,7 @@ PHASES = ("climb", "descent")
 SCENARIO_KEYS = {"name", "phase", "schedule", "isa_deviation_k", "start", "levels_ft",
                  "reference"}
 SCHEDULE_KEYS = ("low_cas_kt", "transition_altitude_ft", "cas_kt", "mach")
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")  # a file name: fullmatch, <= 64
 LEVEL_MATCH_FT = 0.5  # a scenario level matches a reference level within this
 
 
@@ -175,7 +175,7 @@ def _one(p: _Problems, base: Path, i: int, raw, names: set) -> Scenario | None:
         p.add(f"#{i + 1}", "(scenario)", f"must be a mapping, got {raw!r}")
         return None
     name = raw.get("name")
-    who = name if isinstance(name, str) and name else f"#{i + 1}"
+    who = name if isinstance(name, str) and _NAME.fullmatch(name) else f"#{i + 1}"
     n0 = len(p.lines)
     for k in raw:
         if k not in SCENARIO_KEYS:
@@ -183,8 +183,9 @@ def _one(p: _Problems, base: Path, i: int, raw, names: set) -> Scenario | None:
     for k in ("name", "phase", "schedule", "levels_ft"):
         if k not in raw:
             p.add(who, k, "missing required key")
-    if "name" in raw and not (isinstance(name, str) and _NAME.match(name)):
-        p.add(who, "name", f"must be a file-name-safe word (letters, digits, . _ -), got {name!r}")
+    if "name" in raw and not (isinstance(name, str) and _NAME.fullmatch(name)):
+        p.add(who, "name", f"must be a file-name-safe word (letters, digits, . _ -) of at most "
+                           f"64 characters, got {str(name)[:80]!r}")
     elif name in names:
         p.add(who, "name", "used by an earlier scenario; names must be unique")
     phase = raw.get("phase")
@@ -680,6 +681,8 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     """Predict every scenario of ``phase`` in the file; write <out>/scenarios/."""
     started = time.time()
     scenarios = [s for s in load_scenarios(scenario_file) if s.phase == phase]
+    for sc in scenarios:  # start masses this aircraft can have
+        plausibility.check_start_masses(case, sc.weights_kg, f"{sc.source}: scenario {sc.name}")
     models = ApmModels.from_build(case, out, phase, form)
     results, warnings = [], []
     folder = Path(out) / "scenarios"

@@ -532,3 +532,49 @@ def test_paper_method_with_time_0_names_the_file(prebuilt, tmp_path):
     assert line.startswith(f"{tmp_path / 'climb.parquet'}: column 'time_min', at 10000 ft: "
                            "time 0; the paper's altitude model (Eq. 14) has ln t")
     assert not out.exists()
+
+
+# --- scenario files: names and start masses --------------------------------------------------
+
+SCENARIO = {"name": "s1", "phase": "climb",
+            "schedule": {"low_cas_kt": 250, "transition_altitude_ft": 10000, "cas_kt": 280,
+                         "mach": 0.74},
+            "start": {"altitude_ft": 10000, "weights_kg": [50000]},
+            "levels_ft": {"from": 10000, "to": 30000, "step": 1000}}
+
+
+@pytest.mark.parametrize(("change", "words"), [
+    ({"name": "a" * 300}, ["scenario #1: name: must be a file-name-safe word", "at most 64"]),
+    ({"name": "s1\nsecond line"}, ["scenario #1: name: must be a file-name-safe word"]),
+    ({"start": {"weights_kg": [200000]}},
+     ["scenario s1: start.weights_kg: 200000 kg is outside what a Boeing"]),
+    ({"start": {"weights_kg": [1e-9]}}, ["scenario s1: start.weights_kg: 1e-09 kg is outside"]),
+    ({"start": {"weights_kg": [50000, 50000]}},
+     ["scenario s1: start.weights_kg: 50000 kg is listed twice"]),
+], ids=["300-char-name", "newline-in-name", "200-t", "1e-9-kg", "twice"])
+def test_a_bad_scenario_name_or_start_mass_is_one_line(tmp_path, change, words):
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump({"scenarios": [{**SCENARIO, **change}]}, sort_keys=False))
+    line = one_line(invoke("predict-climb", "--config", ROOT / "configs" / "b737-400.yaml",
+                           "--out", tmp_path / "out", "--scenario", f, "-q"))
+    assert line.startswith(f"{f}: "), line
+    for word in words:
+        assert word in line, (word, line)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("where", ["scenario", "profile"])
+def test_a_huge_integer_in_a_scenario_file_or_profile_is_one_line(tmp_path, where):
+    config = ROOT / "configs" / "b737-400.yaml"
+    if where == "scenario":
+        f = tmp_path / "s.yaml"
+        f.write_text(yaml.safe_dump({"scenarios": [SCENARIO]}, sort_keys=False).replace(
+            "to: 30000", "to: " + "9" * 5000))
+        args = ["predict-climb", "--scenario", f]
+    else:
+        f = tmp_path / "p.yaml"
+        f.write_text("population: " + "9" * 400 + "\n")
+        args = ["fit-thrust", "--profile", f]
+    line = one_line(invoke(*args, "--config", config, "--out", tmp_path / "out", "-q"))
+    assert line.startswith(f"{f}: line "), line
+    assert "characters; no value here needs more than 30" in line
