@@ -8,8 +8,10 @@ errors become one red line on stderr and exit code 2 (bad input) or 1.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import os
+import re
 import signal
 import sys
 import traceback
@@ -197,7 +199,11 @@ class _Run:
             executor = "dask"
         given = {"workers": workers, "seed": seed, "executor": executor, "scheduler": scheduler}
         changes = {k: v for k, v in given.items() if v is not None}
-        return s.replace(**changes) if changes else s
+        try:
+            return s.replace(**changes) if changes else s
+        except InputError as exc:  # name the option, not the function that checked it
+            raise InputError(re.sub(r"^GASettings\.replace: ", "--", str(exc),
+                                    flags=re.M)) from None
 
     def ga_progress(self, label: str):
         """A rich progress bar of GA runs on stderr, fed by the library's callback."""
@@ -252,6 +258,13 @@ class _Run:
                               "stage wrote nothing; earlier outputs are unchanged[/red]",
                               highlight=False, soft_wrap=True)
             raise typer.Exit(143 if terminated else 130)
+        if isinstance(exc, OSError) and exc.errno in (errno.EPIPE, errno.ENOSPC, errno.EIO):
+            # the library wraps its own file errors: this is stdout, closed or full
+            err_console.print(f"[red]cannot write the command's output "
+                              f"({escape(exc.strerror or str(exc))}); the files in "
+                              f"{escape(str(self.out))} are complete (each stage writes all "
+                              "or nothing)[/red]", highlight=False, soft_wrap=True)
+            raise typer.Exit(1)
         if self.debug:
             traceback.print_exception(exc)
         err_console.print(

@@ -578,3 +578,33 @@ def test_a_huge_integer_in_a_scenario_file_or_profile_is_one_line(tmp_path, wher
     line = one_line(invoke(*args, "--config", config, "--out", tmp_path / "out", "-q"))
     assert line.startswith(f"{f}: line "), line
     assert "characters; no value here needs more than 30" in line
+
+
+def test_a_damaged_scenario_summary_is_named_not_dropped(tmp_path):
+    from apm_cli.report import offtable
+    from apm_cli.report._io import Run
+
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "summary.json").write_text('{"scenarios": [')
+    with pytest.raises(InputError, match=r"summary\.json: not valid JSON .*; rerun the "
+                       r"scenario predictions"):
+        offtable.offtable_rows([Run(tmp_path, "improved", "")])
+
+
+def test_a_bad_executor_names_the_option(tmp_path):
+    line = one_line(invoke("fit-thrust", "--config", ROOT / "configs" / "b737-400.yaml",
+                           "--out", tmp_path / "out", "--executor", "ray", "-q"))
+    assert line == "--executor: must be one of local, dask, got 'ray'"
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full")
+def test_stdout_full_after_the_stage_committed_says_so(out):
+    apm = Path(sys.executable).with_name("apm")
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([str(apm), "predict-climb", "--out", str(out), "--json"],
+                              stdout=full, stderr=subprocess.PIPE, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    [line] = proc.stderr.strip().splitlines()
+    assert line == (f"cannot write the command's output (No space left on device); the files "
+                    f"in {out} are complete (each stage writes all or nothing)")
+    assert art.read_parquet(out / "climb_prediction.parquet")[0]["time_pred_min"].size == 297

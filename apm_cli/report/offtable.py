@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import artefacts as art
-from ..errors import ApmError
+from ..errors import ApmError, InputError
 from ..limits import describe, merge
 from ._io import Run
 
@@ -38,10 +38,11 @@ def _summary(run: Run) -> dict | None:
     path = run.out / "scenarios" / "summary.json"
     if not path.is_file():
         return None
-    try:
+    try:  # damaged: say so (it used to drop the rows silently)
         return art.read_json(path)
-    except ApmError:
-        return None
+    except ApmError as exc:
+        raise InputError(f"{exc}; rerun the scenario predictions (apm predict-climb / "
+                         "predict-descent --scenario FILE)") from None
 
 
 def offtable_rows(runs: list[Run]) -> list[dict]:
