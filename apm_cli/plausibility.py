@@ -124,6 +124,14 @@ def check_case(case: Case) -> None:
                    f"{e.reference_point_thrust_lbf:.6g} lbf is {f:.3g} x "
                    f"engines.takeoff_thrust_lbf, outside {lo:g} .. {hi:g} (thrust at altitude is "
                    "a fraction of the take-off thrust)")
+    if case.descent_weight_kg is not None:
+        lo, hi, floor, fraction = _weight_range(case)
+        if not lo <= case.descent_weight_kg <= hi:
+            refuse("descent.weight_kg", f"{case.descent_weight_kg:.6g} kg is outside what a "
+                   f"{a.name} can weigh ({lo:.6g} kg = {fraction:g} x {floor} .. {hi:.6g} kg)",
+                   _unit_hint(case.descent_weight_kg, lambda v: lo <= v <= hi,
+                              [("lb", lambda v: v * 0.45359237, "kg"),
+                               ("t", lambda v: v * 1000, "kg")]))
     breaks = e.rating_breaks_ft
     twice = next((b for i, b in enumerate(breaks) if b in breaks[:i]), None)
     if twice is not None:

@@ -341,6 +341,8 @@ KINDS = [
     ("mtow-in-lb", "fit-thrust", lambda k: k.case(lambda r: (
         set_("aircraft.mtow_kg", 150000)(r), set_("aircraft.mzfw_kg", 117000)(r))),
      ["aircraft.wing_area_m2:", "or is aircraft.mtow_kg in lb?"]),
+    ("descent-weight-in-t", "fit-thrust", lambda k: k.case(set_("descent.weight_kg", 50)),
+     ["descent.weight_kg: 50 kg is outside", "is it in t? 50 t = 50000 kg"]),
     ("thrust-all-zero", "fit-thrust", lambda k: k.table("thrust", scaled("thrust_lbf", 0.0)),
      ["column 'thrust_lbf': the largest thrust is 0 lbf", "give lbf per engine"]),
     ("thrust-in-kn", "fit-thrust", lambda k: k.table("thrust", scaled("thrust_lbf", 0.0044482)),
@@ -608,3 +610,46 @@ def test_stdout_full_after_the_stage_committed_says_so(out):
     assert line == (f"cannot write the command's output (No space left on device); the files "
                     f"in {out} are complete (each stage writes all or nothing)")
     assert art.read_parquet(out / "climb_prediction.parquet")[0]["time_pred_min"].size == 297
+
+
+def test_a_stage_shows_and_records_the_table_warnings(tmp_path):
+    from apm_cli import lineage
+
+    raw = case_dict()
+    raw["schedules"]["climb"]["cas_kt"] = 295
+    case = load_case(Kit(tmp_path, tmp_path).case(lambda r: r.update(raw)))
+
+    @lineage.stage("fit-altitude")
+    def fake_stage(case, out):
+        art.write_json(Path(out) / "x.json", {})
+        return {"warnings": ["its own"]}
+
+    summary = fake_stage(case, tmp_path / "out")
+    assert len(summary["warnings"]) == 2 and summary["warnings"][1] == "its own"
+    assert "tas_kt differs from the climb schedule's TAS" in summary["warnings"][0]
+    assert art.read_manifest(tmp_path / "out", "fit-altitude")["warnings"] == \
+        summary["warnings"][:1]
+
+
+@pytest.mark.slow
+def test_two_runs_on_one_folder_then_a_plain_run_finishes(tmp_path):
+    """Issue 24's race: a second `apm run --seed 7` while the first runs refuses at once,
+    and a plain `apm run` afterwards only skips."""
+    apm = Path(sys.executable).with_name("apm")
+    out = tmp_path / "out"
+    config = ROOT / "configs" / "b737-400.yaml"
+    first = subprocess.Popen([str(apm), "run", "--config", str(config), "--out", str(out),
+                              "--method", "improved", "-q"], stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "thrust.json").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    second = invoke("run", "--config", config, "--out", out, "--method", "improved", "--seed",
+                    "7", "-q")
+    _, err = first.communicate(timeout=900)
+    assert first.returncode == 0, err
+    assert one_line(second) == (f"{out}: another apm command is writing into this folder; "
+                                "wait for it to finish, or give another --out")
+    again = invoke("run", "--config", config, "--out", out, "--method", "improved", "--json")
+    assert again.exit_code == 0, again.output
+    stages = json.loads(again.stdout)["stages"]
+    assert stages and all(s["status"] == "skipped" for s in stages), stages
