@@ -465,8 +465,9 @@ def _check_duplicates(
             values["weight_kg"][np.isin(values["altitude_ft"], values["altitude_ft"][row])]
     ).size > 1:  # the same altitude at two weights: several descents, or a climb table
         raise InputError(
-            f"{name}: column 'altitude_ft', row {row + 1}: altitude {values['altitude_ft'][row]:.15g}"
-            f" ft again (row {previous + 1}) at another weight_kg; a descent table is one "
+            f"{name}: column 'altitude_ft', row {row + 1}: altitude "
+            f"{values['altitude_ft'][row]:.15g} ft again (row {previous + 1}) at another "
+            "weight_kg; a descent table is one "
             "descent, one row per altitude (a climb table, or several descents? give each "
             "descent its own table, e.g. under data.training)")
     raise InputError(
