@@ -956,7 +956,8 @@ def _commit(tx: StageOutputs) -> None:
     _roll_forward(committed)
 
 
-_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._ -]{0,199}")  # a file directly in out
+# a file of out: plain names joined by "/" (never ".", "..", "/x", ".apm..." or a backslash)
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._ -]{0,199}")
 _STAGE_NAME = re.compile(r"[a-z][a-z0-9-]{0,39}")
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
@@ -979,7 +980,7 @@ def manifest_problem(obj: Any, stage: str | None = None) -> str | None:
         if not isinstance(value, dict if shas else list):
             return f"{key}: must be {'an object' if shas else 'a list'}, got {type(value).__name__}"
         for n in value:
-            if not isinstance(n, str) or not _PLAIN_NAME.fullmatch(n) or n.startswith(".apm"):
+            if not (isinstance(n, str) and all(_PLAIN_NAME.fullmatch(c) for c in n.split("/"))):
                 return f"{key}: {str(n)[:40]!r} is not the name of a file of the output folder"
             if shas and not (isinstance(value[n], str) and _SHA256.fullmatch(value[n])):
                 return f"{key}.{n}: must be a sha256 (64 hex digits)"
@@ -1004,12 +1005,15 @@ def _roll_forward(committed: Path) -> None:
     if manifest_problem(manifest, stage) is not None:
         shutil.rmtree(committed, ignore_errors=True)
         return
-    for name in manifest["files"]:
-        with contextlib.suppress(FileNotFoundError):
-            os.replace(committed / name, out / name)
+    inside = out.resolve()
+    for name in manifest["files"]:  # a folder of out may be a link: never follow it out
+        if (out / name).parent.resolve() == (inside / name).parent:
+            with contextlib.suppress(FileNotFoundError):
+                os.replace(committed / name, out / name)
     for name in manifest.get("removed", []):
-        with contextlib.suppress(FileNotFoundError, IsADirectoryError):
-            os.unlink(out / name)
+        if (out / name).parent.resolve() == (inside / name).parent:
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                os.unlink(out / name)
     with contextlib.suppress(FileNotFoundError):
         os.replace(committed / MANIFEST_NAME, manifest_path(out, stage))
     _fsync_dir(out)

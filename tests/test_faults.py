@@ -93,10 +93,12 @@ def test_a_manifest_that_removes_a_file_outside_out_touches_nothing(out, tmp_pat
     {"stage": "fit-thrust"},  # no files: was `internal error: KeyError: 'files'` forever
     {"stage": "../../evil", "files": {"thrust.json": "0" * 64}},
     {"stage": "fit-thrust", "files": {"../thrust.json": "0" * 64}},
+    {"stage": "fit-thrust", "files": {"/etc/thrust.json": "0" * 64}},
     {"stage": "fit-thrust", "files": {"thrust.json": "not a sha"}},
     {"stage": "fit-drag", "files": {"thrust.json": "0" * 64}},  # not the folder's stage
     ["a list"],
-], ids=["no-files", "stage-traversal", "file-traversal", "bad-sha", "other-stage", "list"])
+], ids=["no-files", "stage-traversal", "file-traversal", "absolute", "bad-sha", "other-stage",
+        "list"])
 def test_an_invalid_commit_folder_is_dropped_and_commands_run_on(out, manifest):
     before = snapshot(out)
     _commit_folder(out, "fit-thrust", manifest, {"thrust.json": b"{}"})
@@ -107,6 +109,20 @@ def test_an_invalid_commit_folder_is_dropped_and_commands_run_on(out, manifest):
     after = snapshot(out)
     for name in ("thrust.json", ".apm/fit-thrust.json", "drag.json", ".apm/fit-drag.json"):
         assert after[name] == before[name], name  # the previous set stays
+
+
+def test_a_manifest_never_follows_a_linked_folder_out(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "victim.txt").write_text("keep me")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sub").symlink_to(outside)
+    _commit_folder(out, "fit-thrust", {"stage": "fit-thrust", "files": {"x.json": "0" * 64},
+                                       "removed": ["sub/victim.txt"]}, {"x.json": b"{}"})
+    art.recover(out)
+    assert (outside / "victim.txt").read_text() == "keep me"
+    assert (out / "x.json").read_bytes() == b"{}"
 
 
 def test_an_installed_manifest_that_is_not_valid_counts_as_none(out):
