@@ -29,7 +29,7 @@ from rich.table import Table
 from . import __version__, lineage
 from . import artefacts as art
 from .config import DRAG_MODELS, METHODS, load_case
-from .errors import ApmError, InputError, Terminated
+from .errors import ApmError, InputError, Terminated, mend_streams
 
 # Typer's help shows a "<bool>" type next to every flag (--json, --quiet, --help), which
 # reads as if the flag took a value; a flag shows no type here.
@@ -838,6 +838,7 @@ def main() -> None:
     """Console-script entry point. SIGTERM unwinds like Ctrl-C (so that staging
     folders and worker processes are cleaned up), then exits 143."""
     signal.signal(signal.SIGTERM, _terminate)
+    mend_streams()  # non-ASCII paths under LC_ALL=C
     if hasattr(signal, "SIGHUP"):  # a closed terminal: clean up as for SIGTERM
         signal.signal(signal.SIGHUP, _terminate)
     app(args=normalise_argv(sys.argv[1:]), prog_name="apm")

@@ -669,3 +669,15 @@ def test_two_runs_on_one_folder_then_a_plain_run_finishes(tmp_path):
     assert again.exit_code == 0, again.output
     stages = json.loads(again.stdout)["stages"]
     assert stages and all(s["status"] == "skipped" for s in stages), stages
+
+
+def test_a_non_ascii_path_under_the_c_locale_prints_as_its_bytes(tmp_path):
+    folder = tmp_path / "caf\u00e9"
+    folder.mkdir()
+    env = {**os.environ, "LC_ALL": "C", "PYTHONCOERCECLOCALE": "0", "PYTHONUTF8": "0"}
+    apm = Path(sys.executable).with_name("apm")
+    proc = subprocess.run([str(apm), "fit-thrust", "--config", str(folder / "case.yaml"),
+                           "--out", str(tmp_path / "out"), "-q"], env=env, capture_output=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"{folder}/case.yaml: config file not found".encode()
