@@ -821,3 +821,39 @@ def main() -> None:
     folders and worker processes are cleaned up), then exits 143."""
     signal.signal(signal.SIGTERM, _terminate)
     app(args=normalise_argv(sys.argv[1:]), prog_name="apm")
+
+
+@app.command("export")
+def export_cmd(
+    config: Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.")] = DEFAULT_CONFIG,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Build folder \\[default: "
+                                             "build/<case>/].")] = None,
+    fmt: Annotated[str, typer.Option("--format", metavar="<bada3|openap>", help="What to write.")]
+    = "bada3",
+    to: Annotated[Path | None, typer.Option("--to", help="Folder to write.")] = None,
+    code: Annotated[str | None, typer.Option("--code", help="BADA aircraft code (4 letters or "
+                                             "digits) \\[default: from the case's name].")] = None,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks.")] = False,
+):
+    """Write the APM as BADA 3 files (pyBADA, BlueSky) or OpenAP model files (docs/export.md),
+    with the projection error per part in TO/export.json."""
+    from . import export
+
+    try:
+        if to is None:
+            raise InputError("--to: the folder to write is required")
+        case = load_case(config)
+        rec = export.export(case, out or Path("build") / case.case, fmt, to, code)
+    except ApmError as exc:
+        if debug:
+            traceback.print_exc()
+        err_console.print(f"[red]{escape(str(exc))}[/red]", highlight=False, soft_wrap=True)
+        raise typer.Exit(exc.exit_code) from None
+    table = Table(title=f"apm export --format {fmt}: {to}", title_justify="left")
+    for col in ("part", "RMS %", "max %", "rows"):
+        table.add_column(col, justify="left" if col == "part" else "right")
+    for part, e in rec["projection_error"].items():
+        table.add_row(part, f"{e['rms_pct']:.3g}", f"{e['max_pct']:.3g}", str(e["n"]))
+    out_console.print(table)
+    for note in rec.get("notes", []):
+        err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False)
