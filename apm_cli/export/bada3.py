@@ -231,13 +231,13 @@ def apf(code: str, sched: dict, date: str) -> str:
     lines = _header(s + ".APF", "AIRLINES PROCEDURES FILE", w, date)
     lines += [_line("CC", w), _line("CC=" + "=" * 94, w),
               _line("CC  COM CO    Company name ------climb-------  --cruise--  -----descent"
-                    "------  --approach-  model-", w),
+                    "------  --approach- model-", w),
               _line("CD  *** **    apm export", w)]
     v = sched
     for tag in ("LO", "AV", "HI"):
         text = (f"CD    100              {tag}  {v['cl1']:3d} {v['cl2']:3d} {v['mcl']:2d}"
                 + " " * 10 + f"{v['cr1']:3d} {v['cr2']:3d} {v['mcr']:2d}  {v['mdes']:2d} "
-                f"{v['des2']:3d} {v['des1']:3d}" + " " * 12 + "0   0   0  " + s)
+                f"{v['des2']:3d} {v['des1']:3d}" + " " * 11 + "0   0   0  " + s)
         lines.append(_line(text, w))
     lines += [_line("CC=" + "=" * 94, w), "CC" + "/" * 45 + "THE END" + "/" * 45]
     return "\n".join(lines) + "\n"
