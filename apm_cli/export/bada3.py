@@ -296,7 +296,7 @@ def gpf(date: str) -> str:
     lines = _header("BADA.GPF", "GLOBAL PARAMETERS FILE", w, date)
     lines += [_line("CC Parameter       Flight  Engine           Phase" + " " * 24 + "Value", w)]
     for name, flight, eng, phase, value in GPF:
-        lines.append(_line(f"CD {name:<15} {flight:<7} {eng:<16} {phase:<29} {field(value)}",
+        lines.append(_line(f"CD {name:<15} {flight:<7} {eng:<16} {phase:<28} {field(value)}",
                            w))
     lines += [_line("FI", w)]
     return "\n".join(lines) + "\n"
