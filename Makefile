@@ -46,7 +46,7 @@ test: $(STAMP)
 ##            non-editable install running `apm run`, numba == numpy GA kernels (installs
 ##            the datasets, dask and fast extras)
 test-slow: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[datasets,dask,fast]'
+	$(BIN)/python -m pip install --quiet -e '.[datasets,dask,fast,export]'
 	$(BIN)/pytest -q -m slow
 
 $(STAMP): pyproject.toml
