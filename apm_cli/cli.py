@@ -825,7 +825,8 @@ def main() -> None:
 
 @app.command("export")
 def export_cmd(
-    config: Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.")] = DEFAULT_CONFIG,
+    config: Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.")]
+    = DEFAULT_CONFIG,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Build folder \\[default: "
                                              "build/<case>/].")] = None,
     fmt: Annotated[str, typer.Option("--format", metavar="<bada3|openap>", help="What to write.")]

@@ -12,12 +12,12 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 from typer.testing import CliRunner
 
 from apm_cli import artefacts as art
 from apm_cli.cli import app
 from apm_cli.export import bada3
-from conftest import CONFIG
 
 runner = CliRunner()
 
@@ -260,30 +260,39 @@ def test_bluesky_parser_reads_what_apm_wrote(exported):
 STEP_FT = 100.0  # pyBADA's altitude step (its trapezoid in the rate; 1000 ft by default)
 
 
+def _fly(ac, phase: str, h0: float, h1: float, mass: float, schedule):
+    """pyBADA's CAS/Mach climb or descent from h0 to h1 [ft] on ``schedule``: its FT table."""
+    from pyBADA import TCL
+    from pyBADA import myTypes as T
+
+    sched = T.CASMACHSpeedSchedule(schedule.low_cas_kt, schedule.cas_kt, schedule.mach)
+    common = {"AC": ac, "pressureAltitude": T.PressureAltitude(h0, h1, STEP_FT),
+              "speed": T.Speed(accelerationLevelKind=T.AccelerationLevelKind.AFTER, stepSpeed=5),
+              "mass": float(mass), "meteo": T.Meteo()}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if phase == "climb":
+            ft = TCL.apcClimbCalculation(
+                climbType=T.ClimbType.CASMACH, **common,
+                CASMACHProfileConfiguration=T.ClimbCASMACHProfileConfiguration(
+                    casMachSpeedSchedule=sched))
+        else:
+            ft = TCL.apcDescentCalculation(
+                descentType=T.DescentType.CASMACH, **common,
+                CASMACHProfileConfiguration=T.DescentCASMACHProfileConfiguration(
+                    casMachSpeedSchedule=sched))
+    return ft.getFT(ac)
+
+
 def _pybada_climbs(ac, build):
     """Time [%] and fuel [%] errors of pyBADA's climb from each weight's first level, at
     apm's mass there, to every level >= 5,000 ft higher, against apm predict-climb."""
-    from pyBADA import TCL
-    from pyBADA.myTypes import (AccelerationLevelKind, CASMACHSpeedSchedule,
-                                ClimbCASMACHProfileConfiguration, ClimbType, Meteo,
-                                PressureAltitude, Speed)
-
-    s = build.case.climb_schedule
     c, _ = art.read_parquet(build.out / "climb_prediction.parquet")
     et, ef = [], []
     for w in np.unique(c["weight_kg"]):
         r = {k: v[c["weight_kg"] == w] for k, v in c.items()}
         h = r["altitude_ft"]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            ft = TCL.apcClimbCalculation(
-                climbType=ClimbType.CASMACH, AC=ac,
-                pressureAltitude=PressureAltitude(h[0], h[-1], STEP_FT),
-                speed=Speed(accelerationLevelKind=AccelerationLevelKind.AFTER, stepSpeed=5),
-                mass=float(r["mass_kg"][0]), meteo=Meteo(),
-                CASMACHProfileConfiguration=ClimbCASMACHProfileConfiguration(
-                    casMachSpeedSchedule=CASMACHSpeedSchedule(s.low_cas_kt, s.cas_kt, s.mach)))
-        df = ft.getFT(ac)
+        df = _fly(ac, "climb", h[0], h[-1], r["mass_kg"][0], build.case.climb_schedule)
         assert df["Hp"].max() >= h[-1] - 1e-6, f"{w:g} kg: pyBADA stopped at {df['Hp'].max()}"
         sel = h >= h[0] + 5000
         t = np.interp(h[sel], df["Hp"], df["time"]) / 60
@@ -319,27 +328,12 @@ def test_pybada_climb_fuel_within_1_5_pct(climbs):
                    "fraction linear in altitude of thrust at the descent's Mach (idle "
                    "projection 8.7 % RMS); target 1.5 %")
 def test_pybada_idle_descent_times_within_1_5_pct(bada_aircraft, exported):
-    from pyBADA import TCL
-    from pyBADA.myTypes import (AccelerationLevelKind, CASMACHSpeedSchedule,
-                                DescentCASMACHProfileConfiguration, DescentType, Meteo,
-                                PressureAltitude, Speed)
-
     build = exported[1]
-    s = build.case.descent_schedule
     d, _ = art.read_parquet(build.out / "descent_prediction.parquet")
     h, t, m = d["altitude_ft"], d["time_pred_min"], d["weight_kg"]
     errors = []
     for i in np.flatnonzero(h >= 15000):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            ft = TCL.apcDescentCalculation(
-                descentType=DescentType.CASMACH, AC=bada_aircraft,
-                pressureAltitude=PressureAltitude(h[i], 10000.0, STEP_FT),
-                speed=Speed(accelerationLevelKind=AccelerationLevelKind.AFTER, stepSpeed=5),
-                mass=float(m[i]), meteo=Meteo(),
-                CASMACHProfileConfiguration=DescentCASMACHProfileConfiguration(
-                    casMachSpeedSchedule=CASMACHSpeedSchedule(s.low_cas_kt, s.cas_kt, s.mach)))
-        df = ft.getFT(bada_aircraft)
+        df = _fly(bada_aircraft, "descent", h[i], 10000.0, m[i], build.case.descent_schedule)
         assert df["Hp"].iloc[-1] == pytest.approx(10000.0)
         errors.append(100 * (df["time"].iloc[-1] / 60 / (t[i] - t[h == 10000][0]) - 1))
     assert np.max(np.abs(errors)) <= 1.5, f"largest time error {np.max(np.abs(errors)):.3f} %"

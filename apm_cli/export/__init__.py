@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import artefacts as art
+from .. import atmosphere as isa
 from ..errors import InputError
+from ..units import m_s_to_kt
 from . import bada3, envelope
 
 FORMATS = ("bada3", "openap")
@@ -59,7 +61,7 @@ def _bada3_fields(case, env) -> tuple[dict, dict, dict, list[str]]:
     weights = np.unique(env["climb"]["weight_kg"])
     m_ref = float(np.mean([weights.min(), weights.max()]))
     m_min = float(masses.min())
-    vstall = {k: math.sqrt(2 * m_ref * 9.80665 / (1.225 * a.wing_area_m2 * v)) / (1852 / 3600)
+    vstall = {k: m_s_to_kt(math.sqrt(2 * m_ref * isa.G0 / (isa.RHO0 * a.wing_area_m2 * v)))
               for k, v in CL_MAX.items()}
     h_top = float(max(env["climb"]["altitude_ft"].max(), env["descent"]["altitude_ft"].max()))
     p = {"name": a.name, "engines": e.name, "engine_count": e.count,
@@ -85,7 +87,7 @@ def _bada3_fields(case, env) -> tuple[dict, dict, dict, list[str]]:
                  "Ctc4": "engines.temperature.corner_k", "Ctc5": "engines.temperature.lapse_per_k",
                  "climb_schedule (APF)": "schedules.climb", "descent_schedule (APF)":
                  "schedules.descent", "Vdes_ref, Mdes_ref": "schedules.descent"},
-        "projected": {"Ctc1, Ctc2, Ctc3": "maximum climb thrust (thrust.json x identification.json)",
+        "projected": {"Ctc1, Ctc2, Ctc3": "maximum climb thrust (thrust.json, identification)",
                       "CD0, CD2 (CR, IC, TO)": "the identified polar (drag.json)",
                       "Ctdes_low, Ctdes_high, Hp_des": "the identified idle (identification.json)",
                       "Cf1, Cf2": "the climb fuel flow (fuel.json)",
@@ -154,6 +156,10 @@ def export(case, out: Path, fmt: str, to: Path, code: str | None = None) -> dict
 
 def _bada3(case, out, env, folder: Path, code: str) -> dict:
     c, errors = bada3.project(env, case.aircraft.wing_area_m2)
+    bad = [k for k, v in c.items() if not math.isfinite(v)]
+    if bad:
+        raise InputError(f"{out}: BADA 3's forms do not fit this APM's envelope ({', '.join(bad)}"
+                         " not finite: e.g. a thrust that does not fall with altitude)")
     c.update(Ctc4=bada3.written(case.engines.temperature_corner_k),
              Ctc5=bada3.written(case.engines.temperature_lapse_per_k))
     p, sched, sources, notes = _bada3_fields(case, env)
