@@ -850,7 +850,8 @@ def export_cmd(
             traceback.print_exc()
         err_console.print(f"[red]{escape(str(exc))}[/red]", highlight=False, soft_wrap=True)
         raise typer.Exit(exc.exit_code) from None
-    table = Table(title=f"apm export --format {fmt}: {to}", title_justify="left")
+    out_console.print(f"apm export --format {fmt}: wrote {to}", highlight=False)
+    table = Table()
     for col in ("part", "RMS %", "max %", "rows"):
         table.add_column(col, justify="left" if col == "part" else "right")
     for part, e in rec["projection_error"].items():

@@ -343,26 +343,26 @@ def test_pybada_idle_descent_times_within_1_5_pct(bada_aircraft, exported):
 def test_openap_adapter_drag_is_apm_below_m_crit(exported):
     pytest.importorskip("openap", reason="openap (the [export] extra) is not installed")
     from apm_cli import atmosphere as isa
-    from apm_cli import physics
+    from apm_cli import physics, store
     from apm_cli.adapters import openap as adapter
     from apm_cli.models import physical as phys
     from apm_cli.units import ft_min_to_m_s, ft_to_m, kt_to_m_s
 
     root, build = exported
     Drag, _, FuelFlow = adapter.classes(root / "openap", "b734")
-    polar = adapter.load(root / "openap")["polar"]
+    polar = store.load_polar(build.case, build.out)  # the build's, not the export's copy
+    s = build.case.aircraft.wing_area_m2
     rng = np.random.default_rng(0)
     tas, alt = rng.uniform(230, 300, 200), rng.uniform(10000, 30000, 200)
     vs, mass = rng.uniform(-2500, 3500, 200), rng.uniform(38000, 62000, 200)
     v, h = kt_to_m_s(tas), ft_to_m(alt)
     mach = v / isa.speed_of_sound_m_s(h)
     q = isa.dynamic_pressure_pa(mach, h)
-    cl = physics.lift_coefficient(mass, physics.flight_path_angle_rad(ft_min_to_m_s(vs), v), q,
-                                  build.case.aircraft.wing_area_m2)
+    cl = physics.lift_coefficient(mass, physics.flight_path_angle_rad(ft_min_to_m_s(vs), v), q, s)
     below = mach < phys.korn_drag_divergence_mach(cl, polar.sweep_rad, polar.thickness_to_chord,
                                                   polar.technology_factor) - phys.LOCK_OFFSET
     assert below.sum() > 100
-    apm = (polar.cd0[0] + polar.k[0] * cl**2) * q * build.case.aircraft.wing_area_m2
+    apm = polar.cd(cl, mach) * q * s
     got = Drag("b734").clean(mass=mass, tas=tas, alt=alt, vs=vs)
     assert np.max(np.abs(got[below] / apm[below] - 1)) <= 1e-9
     assert np.all(np.isfinite(FuelFlow("b734").enroute(mass, tas, alt, vs)))
