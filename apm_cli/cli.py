@@ -850,12 +850,7 @@ def export_cmd(
             traceback.print_exc()
         err_console.print(f"[red]{escape(str(exc))}[/red]", highlight=False, soft_wrap=True)
         raise typer.Exit(exc.exit_code) from None
-    out_console.print(f"apm export --format {fmt}: wrote {to}", highlight=False)
-    table = Table()
-    for col in ("part", "RMS %", "max %", "rows"):
-        table.add_column(col, justify="left" if col == "part" else "right")
-    for part, e in rec["projection_error"].items():
-        table.add_row(part, f"{e['rms_pct']:.3g}", f"{e['max_pct']:.3g}", str(e["n"]))
-    out_console.print(table)
-    for note in rec.get("notes", []):
+    for line in export.summary(rec, to):
+        out_console.print(escape(line), highlight=False)
+    for note in rec["notes"]:
         err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False)

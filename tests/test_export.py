@@ -155,6 +155,9 @@ def test_export_is_deterministic(exported, tmp_path):
     result = runner.invoke(app, ["export", "--config", str(CONFIG), "--out", str(build.out),
                                  "--to", str(tmp_path / "again")])
     assert result.exit_code == 0, result.output
+    rec = json.loads((root / "bada3" / "export.json").read_text())
+    for part, e in rec["projection_error"].items():  # the terminal shows every part
+        assert f"{part:<16}{e['rms_pct']:9.3f}{e['max_pct']:9.3f}" in result.output
     for p in (root / "bada3").iterdir():
         assert (tmp_path / "again" / p.name).read_bytes() == p.read_bytes(), p.name
 

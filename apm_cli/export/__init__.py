@@ -154,6 +154,14 @@ def export(case, out: Path, fmt: str, to: Path, code: str | None = None) -> dict
     return rec
 
 
+def summary(rec: dict, to: Path) -> list[str]:
+    """The terminal's lines: the folder, then each part's projection error."""
+    lines = [f"apm export --format {rec['format']}: wrote {to}",
+             f"  {'part':<16}{'RMS %':>9}{'max %':>9}{'rows':>6}"]
+    return lines + [f"  {p:<16}{e['rms_pct']:9.3f}{e['max_pct']:9.3f}{e['n']:6d}"
+                    for p, e in rec["projection_error"].items()]
+
+
 def _bada3(case, out, env, folder: Path, code: str) -> dict:
     c, errors = bada3.project(env, case.aircraft.wing_area_m2)
     bad = [k for k, v in c.items() if not math.isfinite(v)]
