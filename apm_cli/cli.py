@@ -821,3 +821,6 @@ def main() -> None:
     folders and worker processes are cleaned up), then exits 143."""
     signal.signal(signal.SIGTERM, _terminate)
     app(args=normalise_argv(sys.argv[1:]), prog_name="apm")
+
+
+from .validate import command as _validate  # noqa: E402, F401  (registers `apm validate`)
