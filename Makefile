@@ -124,6 +124,14 @@ PREDICTIONS := $(OUT)/climb_prediction.parquet $(OUT)/descent_prediction.parquet
 $(OUT)/report/report.html $(OUT)/report/table2.json &: $(PREDICTIONS) datasets/paper/table2.yaml
 	$(APM) report --config $(CONFIG) --out $(OUT)
 
+# Recorded flights of the case (datasets/<case>/flights/*.parquet): apm validate, then the
+# report's Recorded flights section (docs/validate.md).
+FLIGHTS := $(wildcard datasets/$(CASE)/flights/*.parquet)
+VALIDATIONS := $(patsubst datasets/$(CASE)/flights/%.parquet,$(OUT)/validate/%/validate.json,$(FLIGHTS))
+$(OUT)/validate/%/validate.json: datasets/$(CASE)/flights/%.parquet $(OUT)/climb_prediction.parquet $(OUT)/descent_prediction.parquet
+	$(APM) validate --config $(CONFIG) --out $(OUT) --flight $<
+$(OUT)/report/report.html: $(VALIDATIONS)
+
 ## datasets: regenerate the bundled tables from openap (installs the [datasets] extra)
 datasets: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[datasets]'

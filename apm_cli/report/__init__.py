@@ -31,7 +31,7 @@ from pathlib import Path
 
 from .. import artefacts as art
 from .. import truth as truthm
-from . import analysis, columns, figures, html, offtable
+from . import analysis, columns, figures, html, offtable, validation
 from . import fuel as fuel_report
 from . import identification as ident_report
 from . import table2 as t2
@@ -133,6 +133,8 @@ def build(case, out: Path, table2_path: Path | None = None) -> dict:
          ("Paper method, fuel and distance", table2.get("paper_method_extra_rows", []))])
     write_text(report_dir / "table2.md", t2.markdown(table2) + extra_md)
     extra = offtable.build(runs, report_dir)  # Off-table and Extrapolation sections
+    vmd, vhtml = validation.build(out, report_dir)  # recorded flights (apm validate)
+    extra.markdown, extra.html = extra.markdown + vmd, extra.html + vhtml
     errors_text = (analysis.markdown(case, time_rows, rate_rows, crossover, table2["columns"])
                    + fuel_report.markdown(fuel_report.error_rows(runs)))
     if truth_rows:

@@ -169,7 +169,9 @@ def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg) -> tuple[dict
                     "time_error_pct": _num(cols["time_error_pct"][i]),
                     "fuel_kg": _num(cols.get("fuel_kg", [np.nan] * t_s.size)[i]),
                     "fuel_pred_kg": _num(cols.get("fuel_pred_kg", [np.nan] * t_s.size)[i]),
-                    "fuel_error_pct": _num(cols.get("fuel_error_pct", [np.nan] * t_s.size)[i])}
+                    "fuel_error_pct": _num(cols.get("fuel_error_pct", [np.nan] * t_s.size)[i]),
+                    "fuel_openap_error_pct": _num(cols.get("fuel_openap_error_pct",
+                                                           [np.nan] * t_s.size)[i])}
                    for i, h in enumerate(ph.levels_ft)],
         "stops": pred["stops"], "extrapolations": pred["extrapolations"],
         "openap": ({"fuel": _stats(cols["fuel_openap_error_pct"])}

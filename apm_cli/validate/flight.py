@@ -46,7 +46,7 @@ MIN_PHASE_FT = 3000.0  # phases that gain (lose) less are not phases
 CAPTURE_FT = 500.0  # the last feet before a level-off are flown in altitude capture
 LEVEL_STEP_FT = 1000.0
 ISA = "ISA (the file gives no temperature)"
-SPEED_WINDOW_S = 10.0  # the speed at a level: mean over +-this around the crossing
+SPEED_WINDOW_S = 10.0  # the speed at a level: a line fitted over +-this around the crossing
 
 
 @dataclass
@@ -242,10 +242,15 @@ def at_times(flight: Flight, values: np.ndarray, times_s: np.ndarray) -> np.ndar
 
 
 def window_mean(flight: Flight, values: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """Mean of ``values`` over +-SPEED_WINDOW_S around each time (noise of 1 Hz data)."""
+    """``values`` at each time from a straight line fitted over +-SPEED_WINDOW_S (the noise
+    of 1 Hz data averaged out, and no bias where the window is cut by the file's ends)."""
     t = flight.t
     out = []
     for c in times_s:
         sel = np.abs(t - c) <= SPEED_WINDOW_S
-        out.append(values[sel].mean() if sel.any() else np.interp(c, t, values))
+        if sel.sum() < 3:
+            out.append(np.interp(c, t, values))
+            continue
+        slope, icept = np.polyfit(t[sel] - c, values[sel], 1)
+        out.append(icept)
     return np.asarray(out)
