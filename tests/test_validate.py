@@ -146,6 +146,23 @@ def test_the_recorded_profile_is_the_schedule_at_its_levels(out):
     assert np.max(np.abs(got[1:] / exact[1:] - 1.0)) < 1e-4
 
 
+def test_a_start_mass_instead_of_a_mass_column(out, tmp_path):
+    """Without mass_kg, --start-mass-kg and the fuel flow give the mass along the flight:
+    the same start masses as with the column (the synthetic flight's mass is exactly that)."""
+    case = _case()
+    cols = synthetic(case, out)
+    with_mass = compare.run(case, out, write(tmp_path / "m.parquet", cols), write=False)
+    cols.pop("mass_kg")
+    path = write(tmp_path / "no_mass.parquet", cols)
+    result = CliRunner().invoke(app, ["validate", "--config", str(case.path), "--out", str(out),
+                                      "--flight", str(path)])
+    assert result.exit_code == 2 and "--start-mass-kg" in result.stderr
+    s = compare.run(case, out, path, START_KG, write=False)
+    for a, b in zip(s["phases"], with_mass["phases"], strict=True):
+        assert a["start"]["mass_kg"] == pytest.approx(b["start"]["mass_kg"], abs=0.5)
+        assert a["top_of_climb" if a["kind"] == "climb" else "time"] is not None
+
+
 def test_openap_absent_is_said(out, tmp_path, monkeypatch):
     import importlib.metadata as md
 

@@ -108,7 +108,10 @@ class Flight:
 def read_flight(path, start_mass_kg: float | None = None) -> Flight:
     """Read and check a flight file; InputError (one line) on the first problem."""
     path = Path(path)
-    table = art._read_arrow_table(path)  # suffix, existence, readable
+    if not path.is_file():
+        raise InputError(f"--flight {path}: no such file; give a recorded flight (.csv or "
+                         ".parquet, docs/validate.md)")
+    table = art._read_arrow_table(path)  # suffix, readable
     names = {c.strip().lower(): c for c in table.column_names}
     for key, col in names.items():
         stem = next((s for s in STEMS if key.startswith(s + "_")), None)
