@@ -80,7 +80,7 @@ def test_help_lists_every_subcommand():
     result = invoke("--help")
     assert result.exit_code == 0, result.output
     listed = re.findall(r"^│ ([a-z][a-z-]+) ", result.stdout, flags=re.MULTILINE)
-    assert tuple(listed) == (*COMMANDS, "init")
+    assert tuple(listed) == (*COMMANDS, "init", "validate")
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -15,6 +15,7 @@ from ..cli import (
     ConfigOpt,
     DebugOpt,
     JsonOpt,
+    MethodOpt,
     OutOpt,
     _Run,
     app,
@@ -34,6 +35,7 @@ def validate_cmd(
                                          "docs/validate.md).")],
     config: ConfigOpt = DEFAULT_CONFIG,
     out: OutOpt = None,
+    method: MethodOpt = None,
     start_mass_kg: Annotated[
         float | None,
         typer.Option("--start-mass-kg", help="Mass at the first sample, for a file without "
@@ -46,7 +48,7 @@ def validate_cmd(
     flight's own speed profile; write <out>/validate/<flight stem>/."""
     from .compare import run
 
-    with _Run(config, out, json_, True, debug) as r:
+    with _Run(config, out, json_, True, debug, method) as r:
         summary = run(r.case, r.out, flight, start_mass_kg)
         if json_:
             typer.echo(json.dumps(summary, indent=2))
