@@ -146,6 +146,18 @@ def test_the_recorded_profile_is_the_schedule_at_its_levels(out):
     assert np.max(np.abs(got[1:] / exact[1:] - 1.0)) < 1e-4
 
 
+def test_csv_reads_as_parquet(out, tmp_path):
+    case = _case()
+    cols = synthetic(case, out)
+    names = list(cols)
+    rows = [",".join(names)] + [",".join(repr(float(cols[k][i])) for k in names)
+                                for i in range(cols["time_s"].size)]
+    (tmp_path / "f.csv").write_text("\n".join(rows) + "\n")
+    a = compare.run(case, out, tmp_path / "f.csv", write=False)
+    b = compare.run(case, out, write(tmp_path / "f.parquet", cols), write=False)
+    assert a["top_of_climb"] == b["top_of_climb"]
+
+
 def test_a_start_mass_instead_of_a_mass_column(out, tmp_path):
     """Without mass_kg, --start-mass-kg and the fuel flow give the mass along the flight:
     the same start masses as with the column (the synthetic flight's mass is exactly that)."""
