@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import artefacts as art
 from .. import atmosphere as isa
+from .. import isa_deviation as dev
 from .. import limits, scenarios
 from ..errors import InputError
 from ..units import ft_to_m, m_s_to_kt
@@ -113,11 +114,14 @@ def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg) -> tuple[dict
     t_s = fl.crossing_times_s(flight, ph)
     up = ph.kind == "climb"
     sel = slice(ph.start, ph.end + 1)
-    mach_rec = fl.window_mean(flight, flight.mach(), t_s)
+    mach_rec = fl.smoothed_at(flight, flight.mach(), t_s)
     mass = flight.mass_kg(start_mass_kg)
     m0 = float(fl.at_times(flight, mass, t_s[:1])[0])
     in_levels = (flight.t >= t_s[0]) & (flight.t <= t_s[-1])
     dT = float(np.mean(flight.isa_deviation_k()[in_levels])) if flight.atmosphere != fl.ISA else 0.0
+    if abs(dT) > dev.MAX_DEVIATION_K:
+        raise InputError(f"{flight.path}: {ph.name}: mean ISA deviation {dT:+.1f} K from "
+                         f"{flight.atmosphere}; beyond +-{dev.MAX_DEVIATION_K:g} K: a wrong unit?")
     pred = predict_along(models, ph.kind, ph.levels_ft, mach_rec, m0, dT)
     p = pred["columns"]
     rate = (1.0 if up else -1.0) * fl.at_times(flight, flight.rate_ft_min(), t_s)

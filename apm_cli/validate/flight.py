@@ -244,7 +244,7 @@ def at_times(flight: Flight, values: np.ndarray, times_s: np.ndarray) -> np.ndar
     return np.interp(times_s, flight.t, values)
 
 
-def window_mean(flight: Flight, values: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+def smoothed_at(flight: Flight, values: np.ndarray, times_s: np.ndarray) -> np.ndarray:
     """``values`` at each time from a straight line fitted over +-SPEED_WINDOW_S (the noise
     of 1 Hz data averaged out, and no bias where the window is cut by the file's ends)."""
     t = flight.t
