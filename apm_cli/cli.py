@@ -875,3 +875,6 @@ def export_cmd(
         out_console.print(escape(line), highlight=False)
     for note in rec["notes"]:
         err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False)
+
+
+from .validate import command as _validate  # noqa: E402, F401  (registers `apm validate`)
