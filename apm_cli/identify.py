@@ -580,13 +580,20 @@ def case_tables(case, climb: dict | None = None, descent: dict | None = None,
     return out
 
 
+def mass_along_climb(case, table) -> np.ndarray:
+    """Mass [kg] at each table point: the initial weight (``paper``), less the fuel
+    burnt so far where the table has ``fuel_kg`` (``improved.fuel_burn``)."""
+    w = table["weight_kg"]
+    if case.uses("fuel_burn") and "fuel_kg" in table:
+        return w - table["fuel_kg"]
+    return w.copy()
+
+
 def case_problem(case, thrust_model, settings: Settings | None = None,
                  climb: dict | None = None, descent: dict | None = None,
                  extra: list[TableSource] | None = None) -> Problem:
     """The identification problem of a case over ``thrust_model``, the scaled reference
     engine: one :class:`Rows` per table of :func:`case_tables`, each on its schedule."""
-    from .stages import mass_along_climb
-
     s = case.aircraft.wing_area_m2
     rows = [table_rows(src.phase, src.table, src.schedule, thrust_model, s,
                        mass_along_climb(case, src.table) if src.phase == "climb"

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import load_yaml
 from .models import altitude as alt
 from .models import drag as dragm
 from .models import thrust as thr
 from .models import velocity as vel
 from .resources import paper_file
 from .units import ft_to_m
+from .yamlfile import load_yaml
 
 DEFAULT_PATH = paper_file("coefficients.yaml")  # shipped in the package
 

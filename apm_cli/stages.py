@@ -15,10 +15,11 @@ import numpy as np
 
 from . import artefacts as art
 from . import atmosphere as isa
-from . import ga, limits, lineage, physics, predict, store
+from . import ga, identify, limits, lineage, physics, predict, store
 from .columns import missing_column_warnings
 from .config import Case
 from .errors import InputError
+from .identify import mass_along_climb
 from .models import altitude as alt
 from .models import drag as dragm
 from .models import fitting
@@ -249,15 +250,6 @@ def fit_velocity(case: Case, out: Path, settings, progress=None) -> dict:
 # --- derive-drag -------------------------------------------------------------------------
 
 
-def mass_along_climb(case: Case, table) -> np.ndarray:
-    """Mass [kg] at each table point: the initial weight (``paper``), less the fuel
-    burnt so far where the table has ``fuel_kg`` (``improved.fuel_burn``)."""
-    w = table["weight_kg"]
-    if case.uses("fuel_burn") and "fuel_kg" in table:
-        return w - table["fuel_kg"]
-    return w.copy()
-
-
 MAX_DROPPED_FRACTION = 0.25  # more dropped points than this: the models do not fit the table
 ALTITUDE_GAP_HINT = 1.0  # the altitude GA's MSE at twice the optimum's or more: say so
 
@@ -353,8 +345,6 @@ def identification(case: Case, out: Path, started: float, inputs: list) -> dict:
     the idle fraction fitted together to the rates of the climb and descent tables and
     the extra tables of ``data.training`` (apm_cli/identify.py); writes
     ``identification.json``. ``inputs``: every file it read, for the provenance."""
-    from . import identify
-
     reference = store.load_reference_thrust(case, out)
     settings = identify.settings_for(case)
     sources = identify.case_tables(case)  # read once, for the fit and the table study

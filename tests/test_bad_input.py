@@ -32,7 +32,8 @@ from typer.testing import CliRunner
 
 from apm_cli import artefacts as art
 from apm_cli.cli import app
-from apm_cli.config import COEFFICIENT_NAMES, MAX_YAML_BYTES
+from apm_cli.config import COEFFICIENT_NAMES
+from apm_cli.yamlfile import MAX_YAML_BYTES
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from apm_cli.errors import ConfigError, InputError
+from apm_cli.yamlfile import load_yaml
 
 VARIANTS = ("paper", "improved")
 SOLVERS = ("ga", "lsq")
@@ -138,8 +139,6 @@ def worker_count(workers: int | None) -> int:
 
 def load_profile(path: str | Path) -> GASettings:
     """Read a GA profile (YAML mapping of :class:`GASettings` fields)."""
-    from apm_cli.config import load_yaml
-
     from ..resources import profile_names, resolve_profile
 
     path = resolve_profile(path)
