@@ -154,6 +154,9 @@ class _Run:
     def __enter__(self):
         try:
             self.case = load_case(self.config)
+            for note in self.case.notes:  # a removed flag, ignored: say so, go on
+                err_console.print(f"[yellow]warning: {escape(note)}[/yellow]",
+                                  highlight=False, soft_wrap=True)
             if self.method is not None:
                 if self.method not in METHODS:
                     raise InputError(

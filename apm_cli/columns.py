@@ -1,21 +1,15 @@
 """Optional table columns that the case's method uses: a warning when one is missing.
 
-The stages fall back quietly when a column is absent (the rates from the fitted
-altitude model instead of the table's, a constant mass instead of the fuel
-burnt), and the fallback can cost an order of magnitude in accuracy. Each stage
+The stages fall back quietly when a column is absent (a constant mass instead of
+the fuel burnt), and the fallback can cost an order of magnitude in accuracy. Each stage
 that falls back says so once, in its summary and in its artefact (``warnings``).
 """
 
 from __future__ import annotations
 
-# (improvement flag, table kind, column, what the stage does without it)
+# (improvement flag, table kind, column, what the stage does without it). The rate
+# columns are no fallback: improved's joint identification needs them (identify.case_tables).
 OPTIONAL_USES = (
-    ("table_rates", "climb", "roc_ft_min",
-     "the rates of climb come from the fitted altitude model's derivative instead "
-     "(the derived drag points and the predicted times are less accurate)"),
-    ("table_rates", "descent", "rod_ft_min",
-     "the rates of descent come from the fitted altitude model's derivative instead "
-     "(the derived throttle settings are less accurate)"),
     ("fuel_burn", "climb", "fuel_kg",
      "the mass stays at the initial weight along the climb"),
     ("fuel_burn", "descent", "weight_kg",

@@ -39,8 +39,8 @@ MODEL_NAMES = (
 @dataclass(frozen=True)
 class Aircraft:
     """Airframe data (Table 1). Units in the names. The sweep and the thickness-to-chord
-    ratio are optional unless ``improved.joint_identification`` is on (its wave-drag
-    term); no stage uses the MZFW except the plausibility check."""
+    ratio are optional for ``method: paper`` (improved's identified polar has a
+    wave-drag term); no stage uses the MZFW except the plausibility check."""
 
     name: str
     wing_area_m2: float
@@ -80,7 +80,7 @@ PHASES = ("climb", "descent")
 
 @dataclass(frozen=True)
 class TrainingTable:
-    """One extra table of ``data.training`` (used only by improved.joint_identification):
+    """One extra table of ``data.training`` (used only by improved's joint identification):
     a climb or descent table in the format of ``data.climb`` / ``data.descent``, flown on
     ``schedule`` (the case's schedule of its phase unless the entry gives one)."""
 
@@ -122,52 +122,40 @@ class ModelSpec:
 
 @dataclass(frozen=True)
 class Improvements:
-    """What ``method: improved`` changes; each can be switched off to measure it.
+    """What ``method: improved`` changes besides its joint identification (thrust
+    correction, physical polar and idle fraction fitted together to the table rates,
+    identify.py, always on); each can be switched off to measure it (bench/ablation.py).
 
-    =========================  ==================================================
-    ``exact_schedule``         TAS and dV/dh from the speed schedule (ISA), not
-                               the linear Eq. (16)/(19)
-    ``crossover_altitude``     altitude models t(h, W) in two pieces, continuous at
-                               the crossover, instead of the smooth Eq. (14)/(17)
-    ``table_rates``            derive-drag takes the table's ``roc_ft_min`` when
-                               it has one, not the altitude model's derivative
-    ``fuel_burn``              mass = initial weight - ``fuel_kg`` (climb), or the
-                               table's weight along the descent
-    ``polar_altitude_degree``  altitude terms of the polar above the crossover
-                               (0: Eq. 13 as published)
-    ``rate_weighted_polar``    the polar fit minimises the error of the rate of
-                               climb it implies, not of C_D
-    ``thrust_rating_breaks``   one Eq. (4) per band between the engines'
-                               ``rating_breaks_ft`` (the thrust steps there)
-    ``derived_throttle``       beta_t(h) fitted to the throttle settings derived
-                               from the descent rates (else: to the times)
-    ``throttle_hinge``         beta_t(h) gets a change of slope at the crossover
-    ``wide_bounds``            the case's ``models.<m>.bounds`` and
-                               ``coefficient_bounds`` apply (else, as for
-                               ``paper``, the paper's [-1, 1] for every coefficient)
-    ``joint_identification``   thrust correction, physical polar and idle fraction
-                               fitted together to the table rates (identify.py)
-    ``fuel_model``             predictions take the mass along the path from the
-                               fuel model's burn (fuel.json), not the table's
-                               (with ``fuel_burn`` only: the masses the polar
-                               was derived at)
-    =========================  ==================================================
+    ========================  ==================================================
+    ``exact_schedule``        TAS and dV/dh from the speed schedule (ISA), not
+                              the linear Eq. (16)/(19)
+    ``fuel_burn``             mass = initial weight - ``fuel_kg`` (climb), or the
+                              table's weight along the descent
+    ``thrust_rating_breaks``  one Eq. (4) per band between the engines'
+                              ``rating_breaks_ft`` (the thrust steps there)
+    ``wide_bounds``           the case's ``models.<m>.bounds`` and
+                              ``coefficient_bounds`` apply (else, as for
+                              ``paper``, the paper's [-1, 1] for every coefficient)
+    ``fuel_model``            predictions take the mass along the path from the
+                              fuel model's burn (fuel.json), not the table's
+                              (with ``fuel_burn`` only)
+    ========================  ==================================================
     """
 
     exact_schedule: bool = True
-    crossover_altitude: bool = True
-    table_rates: bool = True
     fuel_burn: bool = True
-    polar_altitude_degree: int = 3
-    rate_weighted_polar: bool = True
     thrust_rating_breaks: bool = True
-    derived_throttle: bool = True
-    throttle_hinge: bool = False  # measured: no gain on the bundled data (bench/ablation.md)
     wide_bounds: bool = True
-    # Needs the tables' rate columns, which a new case may not have: on in the bundled
-    # cases, off unless a case turns it on (docs/identification.md).
-    joint_identification: bool = False
     fuel_model: bool = True
+
+
+# Flags of ``improved:`` that the joint identification made inert, removed in issue 22
+# (docs/method.md, "Removed flags"): an old case file that sets one loads with a warning.
+REMOVED_FLAGS = ("crossover_altitude", "table_rates", "polar_altitude_degree",
+                 "rate_weighted_polar", "derived_throttle", "throttle_hinge",
+                 "joint_identification")
+# What improved always does now; ``Case.uses`` answers True for them (method improved).
+ALWAYS_ON = ("joint_identification",)
 
 
 @dataclass(frozen=True)
@@ -201,19 +189,19 @@ class Case:
     # ``identification:`` (identify.settings_for) and ``report.truth_limits``, validated.
     identification: dict = field(default_factory=dict)
     truth_limits: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()  # warnings of the loading (a removed flag), shown by the CLI
 
     def uses(self, improvement: str) -> bool:
-        """Whether an improvement of the ``improved`` method is on for this case."""
+        """Whether an improvement of the ``improved`` method is on for this case (the
+        joint identification, ``ALWAYS_ON``, is whenever the method is improved)."""
+        if improvement in ALWAYS_ON:
+            return self.method == "improved"
         return self.method == "improved" and bool(getattr(self.improvements, improvement))
 
     def uses_table_rates(self, table, column: str = "roc_ft_min") -> bool:
         """Whether the rates come from the table's ``column`` (``roc_ft_min`` of a
         climb table, ``rod_ft_min`` of a descent table), not the altitude model."""
-        return self.uses("table_rates") and column in table
-
-    @property
-    def polar_altitude_degree(self) -> int:
-        return self.improvements.polar_altitude_degree if self.method == "improved" else 0
+        return self.method == "improved" and column in table
 
     def model(self, name: str) -> ModelSpec:
         """The model's spec. The ``paper`` method (and ``improved`` without
@@ -239,17 +227,16 @@ _ABSENT = object()
 
 # The coefficient names each model can have, over every form and method (the forms'
 # `names` in apm_cli/models/*: Eq. 4 and its generalisation t<i><j>; Eqs. 14/17 and
-# the crossover-aware c<i><j>/d<k><j>; Eqs. 16/19; Eqs. 13, 8, 5 and the polar's
-# altitude terms d<k>; the throttle's p<k>, b<k>, c<k>, s<k>). A bound on any other
-# name would be silently ignored.
+# the crossover-aware c<i><j>/d<k><j>; Eqs. 16/19; Eqs. 13, 8, 5; the paper's
+# throttle p0, p1). A bound on any other name would be silently ignored.
 COEFFICIENT_NAMES = {
     "thrust": r"[ab][123]|t\d\d",
     "altitude_climb": r"[a-g]9|c\d\d|d\d\d",
     "altitude_descent": r"[a-d]11|c\d\d|d\d\d",
     "velocity_climb": r"[ab]10",
     "velocity_descent": r"[ab]12",
-    "drag": r"[abc][4-8]|[abc]_(cd0|k1|k2|cdmin|k|clmin)|d\d",
-    "throttle": r"[pbcs]\d",
+    "drag": r"[abc][4-8]|[abc]_(cd0|k1|k2|cdmin|k|clmin)",
+    "throttle": r"p[01]",
 }
 CASE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 
@@ -527,19 +514,17 @@ def load_case(path: str | Path) -> Case:
     drag_model = r.value(dr, "model", "drag.model", str, "ccdrdp", _one_of(DRAG_MODELS))
 
     flags = {f: getattr(Improvements, f) for f in Improvements.__dataclass_fields__}
-    im = r.section(top.get("improved"), "improved", set(flags), set())
-    improvements = {}
-    for f, default in flags.items():
-        if isinstance(default, bool):
-            improvements[f] = r.value(im, f, f"improved.{f}", bool, default)
-        else:
-            improvements[f] = r.value(im, f, f"improved.{f}", int, default, _between(0, 6))
-    if method == "improved" and improvements["joint_identification"]:
+    im = r.section(top.get("improved"), "improved", set(flags) | set(REMOVED_FLAGS), set())
+    improvements = {f: r.value(im, f, f"improved.{f}", bool, d) for f, d in flags.items()}
+    notes = tuple(f"{path}: improved.{f}: removed (improved always runs the joint "
+                  "identification, which made it inert: docs/method.md, \"Removed flags\"); "
+                  "this value is ignored, delete the line" for f in REMOVED_FLAGS if f in im)
+    if method == "improved":
         for key in ("sweep_deg", "thickness_to_chord"):  # the physical polar's wave term
             if isinstance(top.get("aircraft"), dict) and key not in a:
-                r.problem(f"aircraft.{key}", "required by improved.joint_identification (the "
-                                             "wave drag of the identified polar); add it or "
-                                             "switch the identification off")
+                r.problem(f"aircraft.{key}", "required by method improved (the wave drag "
+                                             "of its identified polar); add it or use "
+                                             "method: paper")
 
     de = r.section(top.get("descent"), "descent", {"throttle", "throttle_fixed", "weight_kg"},
                    set())
@@ -633,6 +618,7 @@ def load_case(path: str | Path) -> Case:
         sha256=sha256_file(path),
         identification=identification,
         truth_limits=truth_limits,
+        notes=notes,
     )
 
 

@@ -564,9 +564,11 @@ def case_tables(case, climb: dict | None = None, descent: dict | None = None,
         col = "roc_ft_min" if src.phase == "climb" else "rod_ft_min"
         where = f"{src.path} ({src.key} of {case.path})"
         if col not in src.table:
-            raise InputError(f"{where}: the joint identification (improved.joint_identification) "
-                             f"fits the table's rates: add a {col} column"
-                             + (" or switch it off" if i < 2 else ""))
+            # Rates from the time column's differences would be 1.5-2.2 % RMS off (up to
+            # 12 % at a table's ends, on the bundled 1000-ft tables): not used silently.
+            raise InputError(f"{where}: method improved fits the table's rates: add a {col} "
+                             f"column (ft/min, or {col[:3]}_m_s in m/s: docs/data.md)"
+                             + (", or use method: paper" if i < 2 else ""))
         if src.phase == "descent" and "weight_kg" not in src.table:
             if i >= 2:
                 raise InputError(f"{where}: no weight_kg column; an extra descent table gives "

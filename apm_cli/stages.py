@@ -140,7 +140,8 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
 
 @lineage.stage("fit-altitude")
 def fit_altitude(case: Case, out: Path, settings, progress=None) -> dict:
-    """Climb and descent altitude models (Eqs. 14/17, or the crossover-aware form)."""
+    """Climb and descent altitude models: Eqs. 14/17 (paper), or t(h, W) in two pieces
+    that meet at the crossover (improved; its rates where a table has none)."""
     started = time.time()
     climb = art.read_table(case.data.climb, "climb")
     descent = art.read_table(case.data.descent, "descent")
@@ -150,7 +151,7 @@ def fit_altitude(case: Case, out: Path, settings, progress=None) -> dict:
                                    ("descent", descent, case.descent_schedule)):
         name = f"altitude_{phase}"
         spec = case.model(name)
-        if not case.uses("crossover_altitude"):
+        if case.method == "paper":
             cls = alt.PaperClimbAltitude if phase == "climb" else alt.PaperDescentAltitude
             model, fit = cls.fit(table, spec, settings, progress)
         else:
@@ -270,7 +271,7 @@ def altitude_fit_hint(case: Case, out: Path, table) -> str | None:
             f"the least-squares optimum's MSE (altitude_climb.json solver.gap {gap:,.3g}), so "
             "the rates of climb from its derivative are off: use a stronger GA profile "
             f"(ga.profile: fast reaches the optimum; this case has {case.ga.profile.name}) "
-            "or give the climb table a roc_ft_min column (improved.table_rates)")
+            "or give the climb table a roc_ft_min column (method improved uses it)")
 
 
 @lineage.stage("derive-drag")
@@ -285,7 +286,7 @@ def derive_drag(case: Case, out: Path, allow_dropped: bool = False) -> dict:
     table = art.read_table(case.data.climb, "climb")
     inputs = [case.data.climb, out / "thrust.json", out / "altitude_climb.json",
               out / "velocity_climb.json"]
-    if case.uses("joint_identification"):  # its tables are inputs too (apm run's skip)
+    if case.method == "improved":  # the identification's tables are inputs too
         inputs = [*inputs, case.data.descent, *(t.table for t in case.data.training)]
         identification(case, out, started, inputs)
     thrust = store.load_thrust(case, out)
@@ -341,7 +342,7 @@ def derive_drag(case: Case, out: Path, allow_dropped: bool = False) -> dict:
 
 
 def identification(case: Case, out: Path, started: float, inputs: list) -> dict:
-    """``improved.joint_identification``: the thrust correction, the physical polar and
+    """improved's joint identification: the thrust correction, the physical polar and
     the idle fraction fitted together to the rates of the climb and descent tables and
     the extra tables of ``data.training`` (apm_cli/identify.py); writes
     ``identification.json``. ``inputs``: every file it read, for the provenance."""
@@ -452,46 +453,29 @@ def truth_columns(case: Case, points: dict, truth: dict) -> dict:
 
 @lineage.stage("fit-drag")
 def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
-    """CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8)."""
+    """CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8); with
+    ``improved``, the joint identification's physical polar, selected (the GA's three
+    are then the report's baselines: their bounds hit are recorded, not warned about)."""
     started = time.time()
     cols, _ = store.load_drag_points(out)
     cl, mach, cd = cols["cl"], cols["mach"], cols["cd"]
     if cl.size < 15:
         raise InputError(f"fit-drag: only {cl.size} usable drag points; need at least 15")
     cl_range, m_range = (float(cl.min()), float(cl.max())), (float(mach.min()), float(mach.max()))
-    h = cols["altitude_ft"]
-    h_x = m_to_ft(case.climb_schedule.crossover_altitude_m)
-    h_range = (float(h_x), float(max(h.max(), h_x + 1.0)))
-    weights = polar_weights(case, cols)
     polars, summary_fits, results = {}, {}, {}
-    degree = case.polar_altitude_degree
-    forms = [("ccdrdp", degree), ("ccdp", 0)]
-    if degree:
-        forms.append(("ccdrdp", 0))  # Eq. 13 alone, to measure what the altitude terms buy
-    for form, deg in forms:
-        proto = dragm.DragPolar(form, np.zeros(0), cl_range, m_range, deg, h_range)
+    for form in ("ccdrdp", "ccdp"):
+        proto = dragm.DragPolar(form, np.zeros(0), cl_range, m_range)
         design = dragm.ccdrdp_design(cl, mach) if form == "ccdrdp" else dragm.ccdp_design(cl, mach)
-        if deg:
-            design = np.hstack([design, dragm.altitude_design(h, h_range, deg)])
-        fit = fitting.fit_linear(design * weights[:, None], cd * weights, proto.names,
-                                 case.model("drag"), settings, progress, "drag")
-        polar = dragm.DragPolar(form, fit.coef, cl_range, m_range, deg, h_range)
-        met = fitting.metrics(polar.cd(cl, mach, h) - cd, cd)
-        key = form if (deg or not degree or form != "ccdrdp") else "ccdrdp_eq13"
-        polars[key] = {**polar.record(), **fit.record(), "metrics": met,
-                       "bound_warnings": fit.bound_warnings}
-        summary_fits[key] = {**met, "unit": "-", **_ga_summary(fit)}
-        results[key] = fit.result
-    if case.uses("joint_identification"):  # the identified polar, selected
-        ident = store.load_identification(out)
-        polar = dragm.DragPolar.from_record(ident["polar"])
-        polars["physical"] = {**ident["polar"], "solver": {"solver": ident["method"]},
-                              "metrics": fitting.metrics(polar.cd(cl, mach) - cd, cd),
-                              "bound_warnings": []}
-        summary_fits["physical"] = {**polars["physical"]["metrics"], "unit": "-",
-                                    "solver": ident["method"]}
+        fit = fitting.fit_linear(design, cd, proto.names, case.model("drag"), settings,
+                                 progress, "drag")
+        polar = dragm.DragPolar(form, fit.coef, cl_range, m_range)
+        met = fitting.metrics(polar.cd(cl, mach) - cd, cd)
+        polars[form] = {**polar.record(), **fit.record(), "metrics": met,
+                        "bound_warnings": fit.bound_warnings}
+        summary_fits[form] = {**met, "unit": "-", **_ga_summary(fit)}
+        results[form] = fit.result
     lo, hi = case.model("drag").bounds_for(dragm.SCDP_NAMES)
-    res = ga.minimize(dragm.ScdpObjective(cl, mach, cd, weights), np.array(lo), np.array(hi),
+    res = ga.minimize(dragm.ScdpObjective(cl, mach, cd), np.array(lo), np.array(hi),
                       settings, progress)
     polar = dragm.DragPolar("scdp", np.asarray(res.coef), cl_range, m_range)
     met = fitting.metrics(polar.cd(cl, mach) - cd, cd)
@@ -499,15 +483,25 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
                       "bound_warnings": fitting.pinned_warnings(dragm.SCDP_NAMES, res, "drag")}
     summary_fits["scdp"] = {**met, "unit": "-", **_ga_summary(None, res)}
     results["scdp"] = res
-    selected = "physical" if case.uses("joint_identification") else case.drag_model
+    selected = case.drag_model
+    if case.method == "improved":  # the identified polar flies; the GA's are baselines
+        for rec in polars.values():
+            rec["baseline_bounds_hit"] = rec.pop("bound_warnings")
+            rec["bound_warnings"] = []
+        ident = store.load_identification(out)
+        polar = dragm.DragPolar.from_record(ident["polar"])
+        polars["physical"] = {**ident["polar"], "solver": {"solver": ident["method"]},
+                              "metrics": fitting.metrics(polar.cd(cl, mach) - cd, cd),
+                              "bound_warnings": []}
+        summary_fits["physical"] = {**polars["physical"]["metrics"], "unit": "-",
+                                    "solver": ident["method"]}
+        selected = "physical"
     record = {"stage": "fit-drag", "method": case.method, "selected": selected,
-              "objective": ("MSE of the rate of climb each polar implies (weighted C_D)"
-                            if case.uses("rate_weighted_polar") else "MSE of C_D"),
-              "polars": polars,
+              "objective": "MSE of C_D", "polars": polars,
               "provenance": art.provenance(case.path, [out / "drag_points.parquet"], started)}
-    fig = {"mach": mach, "cl": cl, "altitude_ft": h, "cd_derived": cd}
+    fig = {"mach": mach, "cl": cl, "altitude_ft": cols["altitude_ft"], "cd_derived": cd}
     for form, rec in polars.items():
-        fig[f"cd_{form}"] = dragm.DragPolar.from_record(rec).cd(cl, mach, h)
+        fig[f"cd_{form}"] = dragm.DragPolar.from_record(rec).cd(cl, mach)
     if "cd_truth" in cols:
         fig["cd_truth"] = cols["cd_truth"]
         for form in polars:
@@ -518,19 +512,6 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     _write_history(out, "drag", results)
     return {"stage": "fit-drag", "method": case.method, "selected": selected,
             "fits": summary_fits, "warnings": bound_warnings(*polars.values())}
-
-
-def polar_weights(case: Case, cols: dict) -> np.ndarray:
-    """Per-point weights of the polar fit: ones (the paper), or, with
-    ``improved.rate_weighted_polar``, dROC/dC_D = q S V / (m g X), so that the fit
-    minimises the error in the rate of climb the polar implies (Eq. 1), which is
-    what the prediction integrates. Normalised to unit RMS."""
-    n = cols["cd"].size
-    if not case.uses("rate_weighted_polar"):
-        return np.ones(n)
-    w = (cols["dynamic_pressure_pa"] * case.aircraft.wing_area_m2 * cols["tas_m_s"]
-         / (cols["mass_kg"] * isa.G0 * cols["climb_factor"]))
-    return w / np.sqrt(np.mean(w**2))
 
 
 # --- fit-fuel ----------------------------------------------------------------------------
@@ -728,7 +709,7 @@ def predict_descent(case: Case, out: Path, settings, strict: bool = False, progr
     started = time.time()
     table = art.read_table(case.data.descent, "descent")
     model = predict.DescentModel.from_stage(case, out, table, form)
-    if case.uses("joint_identification"):
+    if case.method == "improved":  # the joint identification's idle
         throttle, thr_record = store.load_idle_throttle(out)
         res = None
     else:

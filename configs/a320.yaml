@@ -40,7 +40,7 @@ data:                                # relative to this file
   climb: ../datasets/a320/climb.parquet
   descent: ../datasets/a320/descent.parquet
   truth: ../datasets/a320/truth
-  training:                          # more idle descents, for improved.joint_identification
+  training:                          # more idle descents, for improved's joint identification
     - {phase: descent, table: ../datasets/a320/descent-56000kg.parquet}
     - {phase: descent, table: ../datasets/a320/descent-260kcas_m074.parquet,
        schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 260, mach: 0.74}}
@@ -70,20 +70,7 @@ models:                              # coefficient bounds in normalised units [-
                                      # `wide_bounds` (see configs/b737-400.yaml)
   thrust:                            # the same JT9D table as configs/b737-400.yaml
     coefficient_bounds:
-      b2: [-2, 2]                    # this JT9D table's optimum is b2 = 1.22
-  altitude_climb:                    # Eq. 14 (improved without crossover_altitude): c9 = 2.29,
-    coefficient_bounds:              # d9 = -2.64 unconstrained; [-1, 1] raises its MSE by 130%
-      c9: [-4, 4]
-      d9: [-4, 4]
-  altitude_descent:                  # Eq. 17: c11 = 6.35 unconstrained ([-1, 1]
-    coefficient_bounds:              # raises its MSE by 2,290%); then b11 = -1.58 (+5.2%)
-      b11: [-4, 4]
-      c11: [-16, 16]
-  throttle:                          # improved: with [-1, 1] the GA puts the hinge slope p2
-    coefficient_bounds:              # at its bound +1 (time MSE 5.78e-5 min^2); free, it is
-      p2: [-4, 4]                    # p2 = 1.48 (2.47e-5 min^2)
-  drag:                              # Eq. 13's 15 terms are nearly collinear on climb data
-    on_bound: warn                   # (see configs/b737-400.yaml)
+      b2: [-2, 2]                    # this JT9D table's optimum: b2 = 1.57 below 30,000 ft
   fuel:                              # fit-fuel: kg/s per engine (apm_cli/models/fuel.py);
     bounds: [-10, 10]                # the fitted ones are within +-3 on the bundled tables
 
@@ -104,9 +91,6 @@ report:
     thrust_climb: {rms_pct: 5.0}
     idle_fraction: {max_pct: 2.0}
 
-improved:
-  joint_identification: true         # thrust correction, physical polar and idle fitted
-                                     # together (docs/identification.md, issue 13)
 
 identification:                      # the joint identification's form (docs/identification.md)
   polar_mach_degree: 0               # C_D0, k constant: compressibility is the wave term

@@ -57,26 +57,9 @@ models:                              # coefficient bounds in normalised units [-
                                      # are improved's `wide_bounds` (bench/ablation.md)
   thrust:
     coefficient_bounds:
-      b2: [-2, 2]                    # this JT9D table's optimum is b2 = 1.22
-  altitude_climb:                    # Eq. 14 (improved without crossover_altitude): c9 = 4.4,
-    coefficient_bounds:              # d9 = -5.6, e9 = -7.6, f9 = 11.2 unconstrained;
-      c9: [-16, 16]                  # [-1, 1] would raise its MSE by 167%
-      d9: [-16, 16]
-      e9: [-16, 16]
-      f9: [-16, 16]
-  altitude_descent:                  # Eq. 17: c11 = 3.3 unconstrained
-    coefficient_bounds:
-      c11: [-8, 8]
-  drag:                              # Eq. 13's 15 terms are nearly collinear on climb data
-    on_bound: warn                   # (C_L and M move together along each climb): the
-                                     # unconstrained optimum has coefficients ~1e3 that buy
-                                     # <6% of MSE; the paper's [-1, 1] acts as regularisation
-                                     # (a coefficient on its bound is always a warning)
+      b2: [-2, 2]                    # this JT9D table's optimum: b2 = 1.57 below 30,000 ft
   fuel:                              # fit-fuel: kg/s per engine (apm_cli/models/fuel.py);
     bounds: [-10, 10]                # the fitted ones are within +-3 on the bundled tables
-  throttle:                          # beta_t's hinge above the crossover wants > 1 here
-    coefficient_bounds:
-      p2: [-5, 5]
 
 report:
   # Allowed ratio ours / paper per Table 2 row in `apm report --check-table2` (1.0
@@ -103,9 +86,6 @@ report:
     thrust_climb: {rms_pct: 5.0}
     idle_fraction: {max_pct: 2.0}
 
-improved:
-  joint_identification: true         # thrust correction, physical polar and idle fitted
-                                     # together (docs/identification.md, issue 13)
 
 identification:                      # the joint identification's form (docs/identification.md)
   polar_mach_degree: 0               # C_D0, k constant: compressibility is the wave term

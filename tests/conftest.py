@@ -28,9 +28,6 @@ CONFIGS = ROOT / "configs"
 CONFIG = CONFIGS / "b737-400.yaml"
 TABLE2 = ROOT / "datasets" / "paper" / "table2.yaml"
 METHODS = ("improved", "paper")
-# "improved-ga": improved without the joint identification (its GA-fitted polar and descent
-# throttle, what improved was before issue 13), into the improved build's improved-ga/.
-VARIANTS = {"improved-ga": ("improved", {"joint_identification": False})}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -55,11 +52,6 @@ _BUILDS: dict[str, Build] = {}
 
 
 def case_for(method: str) -> Case:
-    if method in VARIANTS:
-        base, flags = VARIANTS[method]
-        case = load_case(CONFIG)
-        return dataclasses.replace(case, method=base, improvements=dataclasses.replace(
-            case.improvements, **flags))
     return dataclasses.replace(load_case(CONFIG), method=method)
 
 
@@ -106,12 +98,6 @@ def both(tmp_path_factory) -> dict[str, Build]:
 def improved(tmp_path_factory) -> Build:
     """The improved method's build."""
     return build("improved", tmp_path_factory)
-
-
-@pytest.fixture(scope="session")
-def improved_ga(tmp_path_factory) -> Build:
-    """Improved without the joint identification (the GA-fitted polar and throttle)."""
-    return build("improved-ga", tmp_path_factory)
 
 
 @pytest.fixture(scope="session")

@@ -216,7 +216,7 @@ KINDS = [
      ["aircraft.wing_area_m2: must be float", "None"]),
     ("sweep-missing-joint-identification", "fit-thrust",
      lambda k: ["--config", k.case(delete("aircraft.sweep_deg"))],
-     ["aircraft.sweep_deg: required by improved.joint_identification"]),
+     ["aircraft.sweep_deg: required by method improved"]),
     ("mzfw-above-mtow", "fit-thrust",
      lambda k: ["--config", k.case(set_("aircraft.mzfw_kg", 90000))],
      ["aircraft.mzfw_kg: must be < aircraft.mtow_kg"]),
@@ -251,9 +251,9 @@ KINDS = [
     ("engine-count-zero", "fit-thrust",
      lambda k: ["--config", k.case(set_("engines.count", 0))],
      ["engines.count: must be between 1 and 8"]),
-    ("polar-degree", "fit-thrust",
-     lambda k: ["--config", k.case(set_("improved.polar_altitude_degree", 9))],
-     ["improved.polar_altitude_degree: must be between 0 and 6"]),
+    ("improved-flag-not-bool", "fit-thrust",
+     lambda k: ["--config", k.case(set_("improved.fuel_burn", 9))],
+     ["improved.fuel_burn: must be bool"]),
     ("seed-negative", "fit-thrust", lambda k: ["--config", k.case(set_("ga.seed", -1))],
      ["ga.seed: must be >= 0"]),
     # GA profiles
@@ -498,12 +498,15 @@ def test_the_coefficient_name_patterns_cover_every_model_form():
         "altitude_descent": altitude.DESCENT_NAMES + altitude._piecewise_names(4, 2, 0),
         "velocity_climb": ["a10", "b10"],
         "velocity_descent": ["a12", "b12"],
-        "drag": drag.CCDRDP_NAMES + drag.CCDP_NAMES + drag.SCDP_NAMES + ["d1", "d3"],
-        "throttle": ["p0", "p1", "p2", "b0", "c1", "s1"],
+        "drag": drag.CCDRDP_NAMES + drag.CCDP_NAMES + drag.SCDP_NAMES,
+        "throttle": ["p0", "p1"],
     }
     for model, names in forms.items():
         for name in names:
             assert re.fullmatch(COEFFICIENT_NAMES[model], name), (model, name)
+    # the removed forms' names (polar altitude terms, throttle hinge) are refused
+    assert not re.fullmatch(COEFFICIENT_NAMES["drag"], "d1")
+    assert not re.fullmatch(COEFFICIENT_NAMES["throttle"], "p2")
 
 
 def _refused(out: Path, stage: str, *args: str) -> str:

@@ -57,7 +57,7 @@ def mutated(base: dict, *changes) -> dict:
         *parents, last = key.split(".")
         d = raw
         for p in parents:
-            d = d[p]
+            d = d.setdefault(p, {})
         if value is DELETE:
             del d[last]
         else:
@@ -98,8 +98,8 @@ def test_the_copied_case_loads_and_applies_defaults(tmp_path, base):
                   ("models", DELETE), ("report", DELETE), ("method", DELETE))
     case = load_case(write(tmp_path, raw))
     assert case.method == "improved"
-    assert case.drag_model == "ccdrdp" and case.improvements.table_rates
-    assert case.improvements.polar_altitude_degree == 3
+    assert case.drag_model == "ccdrdp" and case.uses("joint_identification")
+    assert case.improvements.exact_schedule and not case.notes
     assert case.throttle == "fitted" and case.throttle_fixed == 0.1
     assert case.step_ft == 50.0
     assert case.models == {} and case.table2_factors == {}
@@ -385,7 +385,7 @@ def test_optional_table1_fields(tmp_path, base):
         load_case(path)
     assert [m.split(": ", 2)[1] for m in str(err.value).splitlines()] == [
         "aircraft.sweep_deg", "aircraft.thickness_to_chord"]
-    raw["improved"]["joint_identification"] = False
+    raw["method"] = "paper"  # its polar has no wave term
     path.write_text(yaml.safe_dump(raw))
     a = load_case(path).aircraft
     assert (a.sweep_deg, a.thickness_to_chord, a.mzfw_kg) == (None, None, None)
@@ -448,3 +448,13 @@ def test_config_error_is_an_input_error_with_exit_code_2():
     err = ConfigError(["a: b: c", "a: d: e"])
     assert isinstance(err, InputError) and err.exit_code == 2
     assert err.problems == ["a: b: c", "a: d: e"] and str(err) == "a: b: c\na: d: e"
+
+
+def test_a_removed_improved_flag_loads_with_a_one_line_warning(tmp_path, base):
+    """An old case file's improved.table_rates (inert since the joint identification,
+    removed in issue 22) is ignored with a note that the CLI prints, never a crash."""
+    raw = mutated(base, ("improved", {"table_rates": False, "fuel_burn": True}))
+    case = load_case(write(tmp_path, raw))
+    assert len(case.notes) == 1 and "\n" not in case.notes[0]
+    assert "improved.table_rates: removed" in case.notes[0]
+    assert case.uses("joint_identification") and case.uses("fuel_burn")

@@ -266,8 +266,7 @@ def test_fit_fuel_reports_its_bound_warnings_like_every_fit_stage(improved, tmp_
     from apm_cli import stages
 
     out = tmp_path / "out"
-    shutil.copytree(improved.out, out, ignore=shutil.ignore_patterns("paper*", "report",
-                                                                      "improved-ga"))
+    shutil.copytree(improved.out, out, ignore=shutil.ignore_patterns("paper*", "report"))
     case = improved.case
     tight = dataclasses.replace(case.models["fuel"], bounds=(-0.01, 0.01))
     case = dataclasses.replace(case, models={**case.models, "fuel": tight})

@@ -124,19 +124,6 @@ def test_paper_throttle_falls_as_the_altitude_falls_and_its_clipping_is_recorded
         assert any("clipped to [0, 1]" in w for w in thr["bound_warnings"])
 
 
-def test_improved_throttle_records_its_direction_and_range(improved_ga):
-    """The GA-fitted beta_t(h) of improved without the joint identification."""
-    b = improved_ga
-    cols, meta = art.read_parquet(b.out / "descent_prediction.parquet")
-    thr = meta["throttle"]
-    lo, hi = thr["clipping"]["unclipped_range"]
-    assert lo == pytest.approx(cols["throttle"].min()) and hi == pytest.approx(
-        cols["throttle"].max())
-    top = cols["throttle"][np.argmax(cols["altitude_ft"])]
-    bottom = cols["throttle"][np.argmin(cols["altitude_ft"])]
-    assert thr["direction"].startswith("rises" if bottom > top else "falls")
-
-
 # --- 6. dropped points -------------------------------------------------------------------------
 
 

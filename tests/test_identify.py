@@ -138,12 +138,12 @@ def test_prior_pulls_the_idle_fraction(case, reference):
 
 
 @pytest.fixture(scope="module")
-def joint_build(improved, improved_ga):
-    """The session's improved build, which has ``improved.joint_identification`` on (the
-    case's default), and improved without it (the GA-fitted polar and throttle)."""
+def joint_build(improved, paper_method):
+    """The session's improved build (its joint identification), and the paper's (the
+    scaled reference engine and the GA-fitted polar)."""
     assert improved.case.uses("joint_identification")
-    assert not improved_ga.case.uses("joint_identification")
-    return improved.case, improved.out, improved.summary, improved_ga
+    assert not paper_method.case.uses("joint_identification")
+    return improved.case, improved.out, improved.summary, paper_method
 
 
 def test_joint_identification_feeds_the_prediction(joint_build):
@@ -178,7 +178,7 @@ def test_joint_thrust_is_closer_to_the_truth_than_the_scaled_reference(joint_bui
 
     case, out, _, base = joint_build
     joint = {r["quantity"]: r for r in truth.build_rows(case, out, "improved")}
-    plain = {r["quantity"]: r for r in truth.build_rows(base.case, base.out, "improved")}
+    plain = {r["quantity"]: r for r in truth.build_rows(base.case, base.out, "paper")}
     assert set(joint) == set(truth.QUANTITIES)
     assert joint["thrust_climb"]["rms_pct"] < plain["thrust_climb"]["rms_pct"]
     assert joint["cd_climb"]["rms_pct"] < plain["cd_climb"]["rms_pct"]

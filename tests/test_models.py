@@ -211,14 +211,12 @@ def test_fitted_altitude_model_refuses_a_weight_outside_its_data(improved):
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), form=st.sampled_from(["ccdrdp", "ccdp", "scdp"]),
-       degree=st.integers(0, 3))
-def test_polar_as_quartic_in_cl_equals_its_form(seed, form, degree):
+@given(seed=st.integers(0, 2**32 - 1), form=st.sampled_from(["ccdrdp", "ccdp", "scdp"]))
+def test_polar_as_quartic_in_cl_equals_its_form(seed, form):
     """``cl_polynomial`` (used by the prediction) is the same polar as ``cd``."""
     rng = np.random.default_rng(seed)
-    n = {"ccdrdp": 15, "ccdp": 9, "scdp": 9}[form] + degree
-    polar = dragm.DragPolar(form, rng.uniform(-1, 1, n), (0.0, 1.5), (0.3, 0.9), degree,
-                            (29854.6, 36000.0))
+    n = {"ccdrdp": 15, "ccdp": 9, "scdp": 9}[form]
+    polar = dragm.DragPolar(form, rng.uniform(-1, 1, n), (0.0, 1.5), (0.3, 0.9))
     cl, mach = rng.uniform(0.0, 1.5, 40), rng.uniform(0.3, 0.9, 40)
     h = rng.uniform(10000.0, 36000.0, 40)
     poly = polar.cl_polynomial(mach, h)

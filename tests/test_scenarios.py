@@ -219,11 +219,11 @@ def test_offtable_scenario_records_its_extrapolations(tmp_path_factory, tmp_path
         sc.run(b.case, b.out, f, "climb", strict=True, write=False)
 
 
-def test_table_repredictions_record_extrapolation(improved_ga):
+def test_table_repredictions_record_extrapolation(paper_method):
     """The descent at 250 KCAS flies below the Mach range of the polar fitted to the climb's
-    drag points (improved without the joint identification, whose polar is fitted on the
-    descents too; issue 15.4): recorded with the fitted range and the range used."""
-    b = improved_ga
+    drag points (the paper's; improved's identified polar is fitted on the descents too;
+    issue 15.4): recorded with the fitted range and the range used."""
+    b = paper_method
     rec = art.read_json(b.out / "descent_errors.json")["extrapolations"]
     mach = next(x for x in rec if (x["model"], x["quantity"]) == ("polar", "Mach"))
     assert mach["used"][0] < mach["fitted"][0] - 0.02

@@ -192,13 +192,11 @@ def test_only_the_identification_depends_on_the_extra_tables(case, tmp_path, ref
     with_extra = dataclasses.replace(case, data=dataclasses.replace(case.data,
                                                                     training=(extra,)))
     without = dataclasses.replace(case, data=dataclasses.replace(case.data, training=()))
-    for method, flag, differs in (("paper", True, set()), ("improved", False, set()),
-                                  ("improved", True, {"table.training"})):
-        def variant(c, method=method, flag=flag):
-            return dataclasses.replace(c, method=method, improvements=dataclasses.replace(
-                c.improvements, joint_identification=flag))
+    for method, differs in (("paper", set()), ("improved", {"table.training"})):
+        def variant(c, method=method):
+            return dataclasses.replace(c, method=method)
         a, b = lineage.fingerprint(variant(with_extra)), lineage.fingerprint(variant(without))
-        assert {k for k in a if a[k] != b[k]} == differs, (method, flag)
+        assert {k for k in a if a[k] != b[k]} == differs, method
     assert "table.training" in lineage.STAGE_DEPENDS["derive-drag"]
     assert not any("table.training" in deps for stage, deps in lineage.STAGE_DEPENDS.items()
                    if stage != "derive-drag")
@@ -277,7 +275,7 @@ BAD = [
 
 def joint_case(folder: Path, training, name="case.yaml", flag=True) -> Path:
     raw = case_dict()
-    raw["improved"]["joint_identification"] = flag
+    raw["method"] = "improved" if flag else "paper"  # paper reads no extra table
     if isinstance(training, list):
         training = [{**e, "table": e["table"].format(descent=raw["data"]["descent"])}
                     if isinstance(e, dict) and "table" in e else e for e in training]
@@ -321,8 +319,7 @@ def test_the_tables_are_checked_only_when_the_identification_uses_them(extra_tab
     from apm_cli import plausibility
 
     plausibility.check_tables(c, ["training"])  # nothing to check
-    on = dataclasses.replace(c, improvements=dataclasses.replace(
-        c.improvements, joint_identification=True))
+    on = dataclasses.replace(c, method="improved")
     with pytest.raises(InputError, match="schedules.descent"):
         plausibility.check_tables(on, ["training"])
     with pytest.raises(ConfigError):
@@ -383,7 +380,6 @@ def test_apm_run_reruns_the_identification_when_an_extra_table_changes(tmp_path,
     heavy = write_table(folder / "heavy.parquet",
                         synthetic_descent(case, reference, case.descent_schedule, 56000.0))
     raw = case_dict()
-    raw["improved"]["joint_identification"] = True
     raw["ga"]["profile"] = str(light_profile(folder))
     raw["data"]["training"] = [entry("heavy.parquet")]
     c = load_case(write_case(folder, raw))

@@ -1,22 +1,15 @@
 """Drag polars: CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8).
 
 C_L, C_D and M enter unnormalised, as in the paper (its coefficients are of
-order one in those units).
-
-The ``improved`` method adds altitude terms to Eq. (13)'s zero-lift term
-above the climb's crossover altitude h_x, ``+ sum_k d_k s^k`` with
-``s = max(h - h_x, 0) / (h_top - h_x)``. A polar derived from climb data
-absorbs the reference engine's thrust error (ERRATA), which varies with
-altitude. Below the crossover the Mach number is a function of altitude along
-the schedule, so the Mach terms take that variation; above it every point
-flies the same Mach number and a polar in (C_L, M) alone cannot follow it.
-Terms in the altitude below the crossover would be collinear with the Mach
-terms there and would spoil the polar off the climb schedule (descent).
+order one in those units). The ``improved`` method flies the joint
+identification's physical polar (models/physical.py); these three are its
+report's baselines.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -78,27 +71,16 @@ def scdp_eq5(coef, cl, mach):
     return cdmin + k * (np.asarray(cl, dtype=float) - clmin) ** 2
 
 
-def altitude_design(altitude_ft, altitude_range_ft, degree) -> np.ndarray:
-    """Columns s, s^2 .. s^degree, s = max(h - h_x, 0) / (h_top - h_x).
-
-    ``altitude_range_ft`` is (h_x, h_top): the crossover and the top of the data.
-    """
-    lo, hi = altitude_range_ft
-    s = np.maximum(np.asarray(altitude_ft, dtype=float) - lo, 0.0) / (hi - lo)
-    return np.stack([s**k for k in range(1, degree + 1)], axis=-1)
-
-
 class ScdpObjective:
     """MSE of Eq. (5) over the derived points, vectorised over a GA population."""
 
-    def __init__(self, cl, mach, cd, weights=None):
+    def __init__(self, cl, mach, cd):
         self.cl = np.asarray(cl, dtype=float)
         self.mach = np.asarray(mach, dtype=float)
         self.cd = np.asarray(cd, dtype=float)
-        self.w2 = np.ones_like(self.cd) if weights is None else np.asarray(weights) ** 2
 
     def __call__(self, C):
-        return np.mean(self.w2 * (scdp_eq5(C, self.cl, self.mach) - self.cd) ** 2, axis=-1)
+        return np.mean((scdp_eq5(C, self.cl, self.mach) - self.cd) ** 2, axis=-1)
 
 
 @dataclass
@@ -109,20 +91,12 @@ class DragPolar:
     coef: np.ndarray
     cl_range: tuple[float, float]
     mach_range: tuple[float, float]
-    altitude_degree: int = 0
-    altitude_range_ft: tuple[float, float] = (0.0, 1.0)
+    altitude_degree: ClassVar[int] = 0  # no altitude terms (removed, issue 22); read by limits
 
     def cd(self, cl, mach, altitude_ft=None, allow_extrapolation=False):
-        """C_D at (C_L, M) (and altitude [ft], for a polar with altitude terms)."""
+        """C_D at (C_L, M); ``altitude_ft`` is accepted like the physical polar's, unused."""
         cl = np.asarray(cl, dtype=float)
         m = np.asarray(mach, dtype=float)
-        if self.altitude_degree:
-            if altitude_ft is None:
-                raise ValueError("this polar has altitude terms: pass altitude_ft")
-            n = self.coef.size - self.altitude_degree
-            base = DragPolar(self.form, self.coef[:n], self.cl_range, self.mach_range)
-            extra = altitude_design(altitude_ft, self.altitude_range_ft, self.altitude_degree)
-            return base.cd(cl, m, None, allow_extrapolation) + extra @ self.coef[n:]
         if not allow_extrapolation:
             for name, x, (lo, hi) in (("C_L", cl, self.cl_range), ("Mach", m, self.mach_range)):
                 tol = 1e-9
@@ -139,7 +113,8 @@ class DragPolar:
         return scdp_eq5(self.coef, cl, m)
 
     def cl_polynomial(self, mach, altitude_ft=None) -> np.ndarray:
-        """Coefficients (..., 5) of C_D as a quartic in C_L at each (M, h).
+        """Coefficients (..., 5) of C_D as a quartic in C_L at each M (``altitude_ft``
+        unused, as in :meth:`cd`).
 
         Every form is a polynomial in C_L with Mach-dependent coefficients, so
         the prediction evaluates the polar by Horner's rule once the Mach
@@ -159,36 +134,20 @@ class DragPolar:
             out[..., 0] = cdmin + k * clmin**2
             out[..., 1] = -2.0 * k * clmin
             out[..., 2] = k
-        if self.altitude_degree:
-            if altitude_ft is None:
-                raise ValueError("this polar has altitude terms: pass altitude_ft")
-            n = self.coef.size - self.altitude_degree
-            extra = altitude_design(altitude_ft, self.altitude_range_ft, self.altitude_degree)
-            out[..., 0] += extra @ self.coef[n:]
         return out
 
     @property
     def names(self):
-        base = {"ccdrdp": CCDRDP_NAMES, "ccdp": CCDP_NAMES, "scdp": SCDP_NAMES}[self.form]
-        return base + [f"d{k}" for k in range(1, self.altitude_degree + 1)]
+        return {"ccdrdp": CCDRDP_NAMES, "ccdp": CCDP_NAMES, "scdp": SCDP_NAMES}[self.form]
 
     def record(self) -> dict:
-        expression = FORMS[self.form]
-        if self.altitude_degree:
-            expression += (f", plus sum_(k=1..{self.altitude_degree}) d_k s^k, "
-                           "s = max(h - h_x, 0) / (h_top - h_x), (h_x, h_top) = altitude_ft")
-        valid = {"cl": list(self.cl_range), "mach": list(self.mach_range)}
-        if self.altitude_degree:
-            valid["altitude_ft"] = list(self.altitude_range_ft)
         return {
             "form": self.form,
-            "equation": EQUATIONS[self.form] + (" + altitude terms" if self.altitude_degree
-                                                else ""),
-            "expression": expression,
+            "equation": EQUATIONS[self.form],
+            "expression": FORMS[self.form],
             "normalisation": {},
-            "altitude_degree": self.altitude_degree,
             "coefficients": dict(zip(self.names, map(float, self.coef), strict=True)),
-            "valid": valid,
+            "valid": {"cl": list(self.cl_range), "mach": list(self.mach_range)},
         }
 
     @classmethod
@@ -198,9 +157,10 @@ class DragPolar:
             from .physical import PhysicalPolar
 
             return PhysicalPolar.from_record(record)
-        degree = int(record.get("altitude_degree", 0))
-        proto = cls(form, np.zeros(0), (0, 0), (0, 0), degree)
+        if record.get("altitude_degree"):
+            raise ValueError("a polar with altitude terms (improved before issue 22): "
+                             "rerun fit-drag")
+        proto = cls(form, np.zeros(0), (0, 0), (0, 0))
         coef = np.array([record["coefficients"][n] for n in proto.names])
         v = record.get("valid", {})
-        return cls(form, coef, tuple(v.get("cl", (0.0, 2.0))), tuple(v.get("mach", (0.0, 1.0))),
-                   degree, tuple(v.get("altitude_ft", (0.0, 1.0))))
+        return cls(form, coef, tuple(v.get("cl", (0.0, 2.0))), tuple(v.get("mach", (0.0, 1.0))))

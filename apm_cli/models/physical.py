@@ -1,4 +1,4 @@
-"""The physical APM of ``improved.joint_identification``: its equations and models.
+"""The physical APM of ``method: improved`` (its joint identification): its equations and models.
 
 Eq. (1) sees only T - D, so a drag polar derived with a wrong thrust model
 absorbs the thrust error (ERRATA). The joint identification (apm_cli/identify.py)
