@@ -521,7 +521,7 @@ def load_case(path: str | Path) -> Case:
                   "this value is ignored, delete the line" for f in REMOVED_FLAGS if f in im)
     if method == "improved":
         for key in ("sweep_deg", "thickness_to_chord"):  # the physical polar's wave term
-            if isinstance(top.get("aircraft"), dict) and key not in a:
+            if isinstance(top.get("aircraft"), dict) and a.get(key) is None:
                 r.problem(f"aircraft.{key}", "required by method improved (the wave drag "
                                              "of its identified polar); add it or use "
                                              "method: paper")

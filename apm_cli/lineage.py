@@ -203,3 +203,34 @@ def stage(name: str):
         return run
 
     return wrap
+
+
+def note(**fields) -> None:
+    """Record ``fields`` in the manifest of the stage being run (what else its results
+    depend on, e.g. the GA settings: :func:`apm_cli.stages.runs_with`)."""
+    for tx in art.open_stage_outputs()[-1:]:
+        tx.record.update(fields)
+
+
+def stale(case: Case, out: Path, stage: str, runs_with: dict) -> str | None:
+    """Why ``stage``'s outputs in ``out`` are not up to date for ``case``, or None: what
+    ``apm run`` skips by. The record the stages' refusals read (:func:`check`): the
+    stage's manifest, its files' sha256, the case sections and tables it depends on, the
+    artefacts it read; and ``runs_with``, which the stage recorded (:func:`note`)."""
+    out = Path(out)
+    art.recover(out)
+    manifest = art.read_manifest(out, stage)
+    if manifest is None:
+        return "not run yet in this folder"
+    if manifest.get("runs_with") != runs_with:
+        return "method, GA settings or apm changed"
+    for what, entries in (("", manifest.get("files", {})), ("input ", manifest.get("read", {}))):
+        for name, sha in entries.items():
+            if not (out / name).is_file() or art.sha256_file(out / name) != sha:
+                return f"{what}{name} changed or missing"
+    changed = _what_changed(manifest.get("lineage", {}), fingerprint(case), stage)
+    if changed:
+        return f"{', '.join(changed)} changed"
+    if manifest.get("forced"):
+        return "it used mismatching inputs under --force"
+    return None

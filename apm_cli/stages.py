@@ -8,14 +8,16 @@ lineage (:func:`apm_cli.lineage.stage`); it reads earlier stages' artefacts thro
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import time
 from pathlib import Path
 
 import numpy as np
 
+from . import __version__, ga, identify, limits, lineage, physics, predict, store
 from . import artefacts as art
 from . import atmosphere as isa
-from . import ga, identify, limits, lineage, physics, predict, store
 from .columns import missing_column_warnings
 from .config import Case
 from .errors import InputError
@@ -63,10 +65,42 @@ def _write_history(out: Path, name: str, results: dict[str, ga.GAResult]) -> Non
     art.write_parquet(out / f"{name}_history.parquet", padded)
 
 
+@functools.cache
+def source_digest() -> str:
+    """sha256 over the package's Python sources: a code change reruns every stage."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def runs_with(settings=None) -> dict:
+    """What a stage's results depend on besides the case and the files it read: the GA
+    settings (GA stages), the apm version and its sources. Each stage records it in its
+    manifest; ``apm run`` skips a stage whose record equals its own (lineage.stale)."""
+    return {"ga": None if settings is None else settings.to_dict(),
+            "apm_version": __version__, "sources_sha256": source_digest()}
+
+
+def _stage(name: str, uses_ga: bool = False):
+    """:func:`lineage.stage`, recording :func:`runs_with` in the manifest (the GA
+    settings are a GA stage's third argument)."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        def recorded(case, out, *args, **kwargs):
+            settings = (args[0] if args else kwargs["settings"]) if uses_ga else None
+            lineage.note(runs_with=runs_with(settings))
+            return fn(case, out, *args, **kwargs)
+        return lineage.stage(name)(recorded)
+    return wrap
+
+
 # --- fit-thrust ----------------------------------------------------------------------
 
 
-@lineage.stage("fit-thrust")
+@_stage("fit-thrust", uses_ga=True)
 def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
     """Eq. (4) fitted to the reference engine's table, and its scaling to the case."""
     started = time.time()
@@ -138,7 +172,7 @@ def fit_thrust(case: Case, out: Path, settings, progress=None) -> dict:
 # --- fit-altitude ----------------------------------------------------------------------
 
 
-@lineage.stage("fit-altitude")
+@_stage("fit-altitude", uses_ga=True)
 def fit_altitude(case: Case, out: Path, settings, progress=None) -> dict:
     """Climb and descent altitude models: Eqs. 14/17 (paper), or t(h, W) in two pieces
     that meet at the crossover (improved; its rates where a table has none)."""
@@ -204,7 +238,7 @@ def _table_tas_kt(table, schedule) -> np.ndarray:
     return m_s_to_kt(schedule.tas_m_s(ft_to_m(table["altitude_ft"])))
 
 
-@lineage.stage("fit-velocity")
+@_stage("fit-velocity", uses_ga=True)
 def fit_velocity(case: Case, out: Path, settings, progress=None) -> dict:
     """TAS models: Eq. (16)/(19) for ``paper``, the exact schedule for ``improved``."""
     started = time.time()
@@ -274,7 +308,7 @@ def altitude_fit_hint(case: Case, out: Path, table) -> str | None:
             "or give the climb table a roc_ft_min column (method improved uses it)")
 
 
-@lineage.stage("derive-drag")
+@_stage("derive-drag")
 def derive_drag(case: Case, out: Path, allow_dropped: bool = False) -> dict:
     """C_L and C_D at every climb point from the energy and lift equations.
 
@@ -451,7 +485,7 @@ def truth_columns(case: Case, points: dict, truth: dict) -> dict:
 # --- fit-drag ----------------------------------------------------------------------------
 
 
-@lineage.stage("fit-drag")
+@_stage("fit-drag", uses_ga=True)
 def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     """CCDRDP, Eq. (13), and the baselines SCDP, Eq. (5), and CCDP, Eq. (8); with
     ``improved``, the joint identification's physical polar, selected (the GA's three
@@ -603,7 +637,7 @@ def fit_fuel_where_available(case: Case, out: Path, settings, progress=None) -> 
     return fit_fuel(case, out, settings, progress)
 
 
-@lineage.stage("fit-fuel")
+@_stage("fit-fuel", uses_ga=True)
 def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
     """Fuel-flow model fitted to the climb table's fuel and the descent table's weights."""
     started = time.time()
@@ -677,7 +711,7 @@ def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
 # --- predict-climb / predict-descent -----------------------------------------------------
 
 
-@lineage.stage("predict-climb")
+@_stage("predict-climb")
 def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None = None,
                   write: bool = True) -> dict:
     """Time to climb for every initial weight of the climb table."""
@@ -702,7 +736,7 @@ def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None 
     return summary
 
 
-@lineage.stage("predict-descent")
+@_stage("predict-descent", uses_ga=True)
 def predict_descent(case: Case, out: Path, settings, strict: bool = False, progress=None,
                     form: str | None = None, write: bool = True) -> dict:
     """Time to descend, with a throttle schedule beta_t(h) fitted by the GA or fixed."""

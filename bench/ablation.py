@@ -1,8 +1,10 @@
 """Each improvement of the `improved` method measured against `paper` on the same data.
 
 Runs the whole pipeline (fast GA profile) for: the paper method, the improved
-method, and the improved method with one improvement switched off at a time
-(``improved.<flag>`` in the case). Prints a table and writes
+method (its joint identification), and the improved method with one improvement
+switched off at a time (``improved.<flag>`` in the case). The flags the joint
+identification made inert were removed in issue 22; their last measured effect
+is in docs/method.md, "Removed flags". Prints a table and writes
 ``bench/ablation.md`` with the machine and the date.
 
     python bench/ablation.py [--config configs/b737-400.yaml]
@@ -50,20 +52,9 @@ def variants(case):
     improved = dataclasses.replace(case, method="improved")
     yield "improved (all)", improved
     flags = dataclasses.asdict(case.improvements)
-    # Each improvement switched (off if on, on if off), then the altitude model's
-    # own value: it only feeds derive-drag when the table's rates are not used.
-    toggles = [(f,) for f in flags] + [("table_rates", "crossover_altitude")]
-    for names in toggles:
-        changes = {f: _toggled(flags[f]) for f in names}
-        imp = dataclasses.replace(case.improvements, **changes)
-        label = " and ".join(f"{f}={v}" for f, v in changes.items())
-        yield f"improved with {label}", dataclasses.replace(improved, improvements=imp)
-
-
-def _toggled(value):
-    if isinstance(value, bool):
-        return not value
-    return 0 if value else 3
+    for f, on in flags.items():  # each improvement switched (off if on, on if off)
+        imp = dataclasses.replace(case.improvements, **{f: not on})
+        yield f"improved with {f}={not on}", dataclasses.replace(improved, improvements=imp)
 
 
 def fmt(row) -> str:
@@ -96,7 +87,9 @@ def main() -> None:
         "same (C_L, M). `paper` is bounded to [-1, 1]; `wide_bounds=False` puts the improved "
         "method on the same bounds. Fuel and distance to climb (issue 14) leave out each "
         "weight's start level too; `fuel_model=False` takes the mass along the path from the "
-        "table's fuel_kg (with `fuel_burn`) instead of the predicted burn.",
+        "table's fuel_kg (with `fuel_burn`) instead of the predicted burn. The flags that "
+        "the joint identification made inert were removed in issue 22; their last measured "
+        "effect is in docs/method.md, \"Removed flags\".",
         "",
         "| variant | climb MAPE % | climb min..max % | descent MAPE % | descent min..max % "
         "| N climb / descent | dropped | C_D MSE | polar vs truth RMS | fuel MAPE % "

@@ -80,10 +80,10 @@ def test_the_copied_start_rows_are_out_of_every_time_statistic(tmp_path_factory,
 
 def test_the_paper_method_ignores_the_cases_wider_bounds():
     case = load_case(CONFIG)
-    assert case.models["altitude_climb"].coefficient_bounds["f9"] == (-16.0, 16.0)
-    for method, wide in (("paper", (-1.0, 1.0)), ("improved", (-16.0, 16.0))):
+    assert case.models["thrust"].coefficient_bounds["b2"] == (-2.0, 2.0)
+    for method, wide in (("paper", (-1.0, 1.0)), ("improved", (-2.0, 2.0))):
         c = case.__class__(**{**case.__dict__, "method": method})
-        lo, hi = c.model("altitude_climb").bounds_for(["f9"])
+        lo, hi = c.model("thrust").bounds_for(["b2"])
         assert (lo[0], hi[0]) == wide, method
     import dataclasses
 

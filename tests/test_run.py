@@ -42,8 +42,9 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None)
     case_path = paths[0]
     doc = yaml.safe_load(case_path.read_text())
     ref = yaml.safe_load(CONFIG.read_text())
-    doc["aircraft"].update(wing_area_m2=ref["aircraft"]["wing_area_m2"],
-                           mtow_kg=ref["aircraft"]["mtow_kg"])
+    doc["aircraft"].update({k: ref["aircraft"][k] for k in
+                            ("wing_area_m2", "mtow_kg", "sweep_deg", "thickness_to_chord")})
+    doc.pop("improved", None)  # an older template's improved.joint_identification (removed)
     doc["engines"].update({k: ref["engines"][k] for k in
                            ("name", "count", "takeoff_thrust_lbf", "rating_breaks_ft",
                             "reference_engine")})
@@ -100,43 +101,32 @@ def test_run_builds_then_skips_what_is_unchanged(tmp_path):
     assert (out / "thrust.json").read_bytes() == before
 
     # A changed climb table reruns what read it and everything downstream. Without
-    # roc_ft_min, which improved.table_rates uses, the run warns once and records it.
+    # roc_ft_min the joint identification refuses it: one line naming table and column.
     assert "warning" not in first.stderr
     climb = tmp_path / "case" / "climb.csv"
     cols = scaffold.template_columns("climb")
     write_csv(TABLES["climb"], climb, tuple(c for c in cols if c != "roc_ft_min"))
-    # Without the table's rates the light GA's altitude model loses over 25% of the climb
-    # points in derive-drag: an error (exit 2) that names the table, unless --allow-dropped,
-    # and the cause: the GA stopped far above the least-squares optimum. Not the bounds:
-    # no altitude coefficient sits on one.
     refused = runner.invoke(app, args)
     assert refused.exit_code == 2, refused.output
-    assert f"{climb}: derive-drag would drop" in plain(refused.stderr)
-    gap = art.read_json(out / "altitude_climb.json")["solver"]["gap"]
-    assert gap > 100
-    assert (f"stopped at {gap + 1:,.0f} times the least-squares optimum's MSE"
-            in plain(refused.stderr))
-    assert "ga.profile: fast reaches the optimum; this case has light.yaml" in \
-        plain(refused.stderr)
-    assert art.read_json(out / "altitude_climb.json")["bound_warnings"] == []
+    assert (f"{climb} (data.climb of {case}): method improved fits the table's rates: add "
+            "a roc_ft_min column" in plain(refused.stderr)), refused.stderr
+    assert "Traceback" not in refused.output
     s = statuses(refused)
     assert s["fit-thrust"] == "skipped" and s["fit-altitude"] == "ran", s
-    third = runner.invoke(app, args + ["--allow-dropped"])
+    # The table back: fit-altitude and fit-velocity rerun on it (they ran on the other
+    # one), derive-drag and what follows rerun; fit-thrust never read the climb table.
+    write_csv(TABLES["climb"], climb, cols)
+    third = runner.invoke(app, args)
     assert third.exit_code == 0, third.output
     s = statuses(third)
     assert s["fit-thrust"] == "skipped" and (out / "thrust.json").read_bytes() == before
-    # fit-altitude and fit-velocity reran in the refused run, on the same inputs.
-    assert s["fit-altitude"] == "skipped" and s["fit-velocity"] == "skipped", s
-    assert all(s[n] == "ran" for n in ("derive-drag", "fit-drag", "predict-climb",
-                                       "predict-descent")), s
-    warning = plain(f"warning: {climb}: no roc_ft_min column, which improved.table_rates uses: "
-               "the rates of climb come from the fitted altitude model's derivative instead")
-    assert plain(third.stderr).count(warning) == 1, third.stderr
-    assert "points dropped: fit-altitude's GA (population 40, 200 generations)" in \
-        plain(third.stderr)
-    _, meta = art.read_parquet(out / "drag_points.parquet")
-    assert meta["warnings"] and "no roc_ft_min column" in meta["warnings"][0]
-    assert "no roc_ft_min column" in art.read_json(out / "climb_errors.json")["warnings"][0]
+    assert all(s[n] == "ran" for n in ("fit-altitude", "fit-velocity", "derive-drag",
+                                       "fit-drag", "predict-climb", "predict-descent")), s
+    # An edited artefact is not up to date: its stage reruns (the same record as the
+    # stages' refusal of it as an input).
+    (out / "thrust.json").write_bytes(before + b" ")
+    fourth = runner.invoke(app, args)
+    assert statuses(fourth)["fit-thrust"] == "ran", fourth.stderr
 
     # Other GA settings rerun the GA stages (through the library: no report needed).
     loaded = load_case(case)
@@ -148,8 +138,9 @@ def test_run_builds_then_skips_what_is_unchanged(tmp_path):
 @pytest.mark.slow
 def test_template_defaults_derive_drag_without_table_rates(tmp_path):
     """The template as ``apm init`` writes it (the fast GA profile, the default [-1, 1]
-    bounds: no models section) and a climb table without roc_ft_min: the altitude
-    GA reaches the least-squares optimum, so derive-drag keeps the climb (~20 s)."""
+    bounds: no models section) and a climb table without roc_ft_min, by the paper method
+    (improved needs the rates): the altitude GA reaches the least-squares optimum, so
+    derive-drag, from its derivative, keeps the climb (~20 s)."""
     case = filled_case(tmp_path / "case")
     doc = yaml.safe_load(case.read_text())
     del doc["models"]
@@ -159,8 +150,9 @@ def test_template_defaults_derive_drag_without_table_rates(tmp_path):
     write_csv(TABLES["climb"], tmp_path / "case" / "climb.csv", cols)
     out = tmp_path / "out"
     result = runner.invoke(app, ["run", "--config", str(case), "--out", str(out), "--method",
-                                 "improved", "-q"])
+                                 "paper", "-q"])
     assert result.exit_code == 0, result.output
+    out = out / "paper"
     assert art.read_json(out / "altitude_climb.json")["solver"]["gap"] <= 1e-6
     _, meta = art.read_parquet(out / "drag_points.parquet")
     assert len(meta["dropped"]) <= 0.05 * meta["points_total"], meta["dropped"][:3]
