@@ -7,7 +7,8 @@ all), what 0.01 of idle-fraction error
 costs, what a wrong idle prior costs, model-form variants against the truth
 (C_D along climb and descent, climb thrust, idle fraction), and, with
 ``--pipeline``, the whole pipeline (fast GA profile) for paper, improved and
-improved with ``joint_identification``: truth rows, time errors in-table, and
+improved (its joint identification; improved without it, removed in issue 22, is
+in bench/identification.md's earlier runs and docs/method.md): truth rows, time errors in-table, and
 the held-out off-table scenarios of ``datasets/<case>/offtable/scenarios.yaml``
 (the statistics of the report's offtable.json, against issue 12's targets); with
 openap installed (the ``[datasets]`` extra) also with a second climb schedule in
@@ -264,24 +265,21 @@ def offtable_lines(case, results: list[tuple[str, dict]]) -> list[str]:
 
 
 def pipelines(case, lines: list[str], tmp: Path) -> None:
-    def joint(on: bool, **form):
+    def joint(**form):  # improved (its joint identification) with another form
         ident = dict(case.identification, **form)
         if form.get("idle_prior", True) is None:
             ident.pop("idle_prior")
-        return dataclasses.replace(case, method="improved", identification=ident,
-                                   improvements=dataclasses.replace(
-                                       case.improvements, joint_identification=on))
+        return dataclasses.replace(case, method="improved", identification=ident)
 
     variants = [("paper", dataclasses.replace(case, method="paper")),
-                ("improved without joint_identification", joint(False)),
-                ("improved (joint identification, the case's settings)", joint(True)),
-                ("improved, s(h, M) with a Mach slope", joint(True, mach_term=True)),
-                ("improved, no idle prior", joint(True, idle_prior=None))]
+                ("improved (joint identification, the case's settings)", joint()),
+                ("improved, s(h, M) with a Mach slope", joint(mach_term=True)),
+                ("improved, no idle prior", joint(idle_prior=None))]
     second = second_climb(case, tmp)
     if second is not None:  # what a second climb schedule in data.training would add
-        for label, c in (("improved + a second climb schedule", joint(True)),
+        for label, c in (("improved + a second climb schedule", joint()),
                          ("improved + a second climb schedule, Mach slope",
-                          joint(True, mach_term=True))):
+                          joint(mach_term=True))):
             data = dataclasses.replace(c.data, training=(*c.data.training, second))
             variants.append((label, dataclasses.replace(c, data=data)))
     lines += [f"### {case.case}: whole pipeline (fast GA profile)", "",

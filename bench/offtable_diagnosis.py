@@ -1,7 +1,7 @@
 """Which part of the APM limits the off-table predictions: thrust, polar or throttle.
 
     python bench/offtable_diagnosis.py [--config configs/b737-400.yaml] [--build DIR]
-                                       [--joint] [--out bench/offtable_diagnosis.md]
+                                       [--out bench/offtable_diagnosis.md]
 
 Every held-out scenario of ``datasets/<case>/offtable/scenarios.yaml`` that has a
 reference is predicted four times from a build (``build/<case>``, the case's
@@ -14,9 +14,8 @@ truth polar in place of the fitted one (``truth/drag_polar.parquet``, a quartic
 in C_L least-squares fitted at each node's Mach over C_L 0.1..1.0); and with
 both. A scenario whose error disappears with the truth thrust is limited by the
 thrust model (or the throttle in descent), with the truth polar by the polar.
-Diagnosis only: the truth never enters the APM. ``--joint``: the build was made with
-``improved.joint_identification`` on (bench/identification.py builds one), so its
-corrected thrust, physical polar and identified idle are the APM's models.
+Diagnosis only: the truth never enters the APM. An improved build's models are its
+joint identification's: corrected thrust, physical polar and identified idle.
 """
 
 from __future__ import annotations
@@ -88,21 +87,16 @@ def main(argv=None) -> int:
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "b737-400.yaml")
     p.add_argument("--build", type=Path, default=None)
     p.add_argument("--method", default=None)
-    p.add_argument("--joint", action="store_true",
-                   help="the build has improved.joint_identification on")
     p.add_argument("--out", type=Path, default=ROOT / "bench" / "offtable_diagnosis.md")
     args = p.parse_args(argv)
     case = load_case(args.config)
     if args.method:
         case = dataclasses.replace(case, method=args.method)
-    if args.joint:  # load the flag's models: corrected thrust, physical polar, idle
-        case = dataclasses.replace(case, improvements=dataclasses.replace(
-            case.improvements, joint_identification=True))
     folder = args.build or ROOT / "build" / case.case / ("paper" if case.method == "paper"
                                                           else "")
     truth = store.load_truth(case)
     sfile = ROOT / "datasets" / case.case / "offtable" / "scenarios.yaml"
-    label = case.method + (" + joint_identification" if args.joint else "")
+    label = case.method
     lines = [f"## {case.case}, method {label}, {dt.date.today().isoformat()}", "",
              f"Build {folder}; scenarios {sfile.relative_to(ROOT)}. Time from the start level, "
              "start level excluded: MAPE % (min .. max %).", "",
