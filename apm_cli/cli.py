@@ -8,6 +8,7 @@ errors become one red line on stderr and exit code 2 (bad input) or 1.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 import os
 import signal
@@ -422,32 +423,56 @@ def _print_drag_points(summary: dict):
     out_console.print(t)
 
 
+# The options every case command takes (name: (annotation, default)), then the GA's.
+_COMMON = {"config": (ConfigOpt, DEFAULT_CONFIG), "out": (OutOpt, None),
+           "method": (MethodOpt, None), "json_": (JsonOpt, False), "quiet": (QuietOpt, False),
+           "debug": (DebugOpt, False), "force": (ForceOpt, False)}
+_GA = {"workers": (WorkersOpt, None), "seed": (SeedOpt, None), "profile": (ProfileOpt, None),
+       "executor": (ExecutorOpt, None), "scheduler": (SchedulerOpt, None)}
+
+
+def _command(name: str, ga: bool = False, progress: bool = True, own: tuple[str, ...] = (),
+             **replaced):
+    """Register ``apm <name>`` from ``fn(r, [settings,] **its options)``: the common
+    options (``replaced`` where a command has its own, ``own`` handed to ``fn`` instead of
+    :class:`_Run`) and, with ``ga``, the GA's and the settings they give."""
+    common = {**_COMMON, **replaced}
+
+    def register(fn):
+        kw_only = inspect.Parameter.KEYWORD_ONLY
+        options = {**common, **(_GA if ga else {})}
+        mine = [p.replace(kind=kw_only) for p in
+                list(inspect.signature(fn, eval_str=True).parameters.values())[1 + ga:]
+                if p.name not in options]
+        params = [inspect.Parameter(n, kw_only, annotation=t, default=v)
+                  for n, (t, v) in options.items()]
+
+        def command(**kw):
+            c = {k: kw.pop(k) for k in common}
+            g = {k: kw.pop(k) for k in _GA} if ga else {}
+            kw.update({k: c.pop(k) for k in own})
+            with _Run(c["config"], c["out"], c["json_"], c["quiet"] or not progress, c["debug"],
+                      c.get("method"), c.get("force", False)) as r:
+                fn(*(r, r.settings(**g)) if ga else (r,), **kw)
+
+        command.__signature__ = inspect.Signature(params + mine)
+        command.__doc__, command.__name__ = fn.__doc__, f"{fn.__name__}_cmd"
+        app.command(name)(command)
+        return fn
+
+    return register
+
+
 def _fit_command(name: str, stage: str, doc: str) -> None:
     """Register ``apm <name>``: a GA fit stage that calls ``stages.<stage>``."""
 
-    def command(
-        config: ConfigOpt = DEFAULT_CONFIG,
-        out: OutOpt = None,
-        method: MethodOpt = None,
-        json_: JsonOpt = False,
-        quiet: QuietOpt = False,
-        debug: DebugOpt = False,
-        force: ForceOpt = False,
-        workers: WorkersOpt = None,
-        seed: SeedOpt = None,
-        profile: ProfileOpt = None,
-        executor: ExecutorOpt = None,
-        scheduler: SchedulerOpt = None,
-    ):
+    def fit(r: _Run, settings):
         from . import stages
 
-        with _Run(config, out, json_, quiet, debug, method, force) as r:
-            settings = r.settings(workers, seed, profile, executor, scheduler)
-            r.show(getattr(stages, stage)(r.case, r.out, settings, r.ga_progress(name)))
+        r.show(getattr(stages, stage)(r.case, r.out, settings, r.ga_progress(name)))
 
-    command.__doc__ = doc
-    command.__name__ = f"{stage}_cmd"
-    app.command(name)(command)
+    fit.__doc__, fit.__name__ = doc, stage
+    _command(name, ga=True)(fit)
 
 
 _fit_command("fit-thrust", "fit_thrust",
@@ -463,38 +488,27 @@ _fit_command("fit-velocity", "fit_velocity",
              "(Eqs. 16, 19; paper), or take it exactly from the speed schedule (improved).")
 
 
-@app.command("derive-drag")
-def derive_drag_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    allow_dropped: AllowDroppedOpt = False,
-    force: ForceOpt = False,
-):
-    """Derive C_L and C_D at every climb point from the energy and lift equations (Eqs. 1-3)."""
+@_command("derive-drag", progress=False)
+def derive_drag(r: _Run, allow_dropped: AllowDroppedOpt = False):
+    """Derive C_L and C_D at every climb point from the energy and lift equations (Eqs. 1-3);
+    with improved, run its joint identification of thrust, polar and idle."""
     from . import stages
 
-    with _Run(config, out, json_, True, debug, method, force) as r:
-        summary = stages.derive_drag(r.case, r.out, allow_dropped)
-        for d in summary["dropped"]:
-            err_console.print(
-                f"[yellow]dropped {d['weight_kg']:.0f} kg, {d['altitude_ft']:.0f} "
-                f"ft: {d['reason']}[/yellow]",
-                highlight=False,
-            )
-        if summary["dropped"]:
-            n, total = len(summary["dropped"]), summary["points_total"]
-            err_console.print(f"[yellow]derive-drag: dropped {n} of {total} points "
-                              f"({100 * n / total:.1f}%)[/yellow]", highlight=False)
-        r.show(summary)
+    summary = stages.derive_drag(r.case, r.out, allow_dropped)
+    for d in summary["dropped"]:
+        err_console.print(f"[yellow]dropped {d['weight_kg']:.0f} kg, {d['altitude_ft']:.0f} "
+                          f"ft: {d['reason']}[/yellow]", highlight=False)
+    if summary["dropped"]:
+        n, total = len(summary["dropped"]), summary["points_total"]
+        err_console.print(f"[yellow]derive-drag: dropped {n} of {total} points "
+                          f"({100 * n / total:.1f}%)[/yellow]", highlight=False)
+    r.show(summary)
 
 
 _fit_command("fit-drag", "fit_drag",
              "Fit drag polars C_D(C_L, M) to the derived points: the paper's CCDRDP, quartic "
-             "in C_L (Eq. 13), and the parabolic baselines SCDP (Eq. 5) and CCDP (Eq. 8).")
+             "in C_L (Eq. 13), and the parabolic baselines SCDP (Eq. 5) and CCDP (Eq. 8); "
+             "improved selects its identified physical polar.")
 _fit_command("fit-fuel", "fit_fuel",
              "Fit the fuel-flow model to the climb table's fuel (and the descent's weights).")
 
@@ -549,9 +563,9 @@ def _run_scenarios(r: _Run, scenario: Path, phase: str, strict: bool, polar: str
     out_console.print(f"wrote {r.out / 'scenarios'}/", highlight=False)
 
 
-# The fitted polars fit-drag can write: the case's forms and, with
-# improved.joint_identification, the identified one. Which of them a drag.json holds
-# is checked where it is read (store.load_polar).
+# The fitted polars fit-drag can write: the case's forms and, with method improved, the
+# identified one. Which of them a drag.json holds is checked where it is read
+# (store.load_polar).
 POLARS = (*DRAG_MODELS, "physical")
 
 
@@ -561,95 +575,51 @@ def _check_polar(polar: str | None) -> str | None:
     return polar
 
 
-@app.command("predict-climb")
-def predict_climb_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    force: ForceOpt = False,
-    strict: StrictOpt = False,
-    polar: PolarOpt = None,
-    scenario: ScenarioOpt = None,
-):
+@_command("predict-climb", progress=False)
+def predict_climb(r: _Run, strict: StrictOpt = False, polar: PolarOpt = None,
+                  scenario: ScenarioOpt = None):
     """Predict time to climb for every weight of the climb table (or a scenario file's)."""
     from . import stages
 
-    with _Run(config, out, json_, True, debug, method, force) as r:
-        polar = _check_polar(polar)
-        if scenario is not None:
-            _run_scenarios(r, scenario, "climb", strict, polar)
-            return
-        summary = stages.predict_climb(r.case, r.out, strict, polar)
-        _warn_extrapolations(summary)
-        r.show(summary)
+    polar = _check_polar(polar)
+    if scenario is not None:
+        _run_scenarios(r, scenario, "climb", strict, polar)
+        return
+    summary = stages.predict_climb(r.case, r.out, strict, polar)
+    _warn_extrapolations(summary)
+    r.show(summary)
 
 
-@app.command("predict-descent")
-def predict_descent_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    force: ForceOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-    strict: StrictOpt = False,
-    polar: PolarOpt = None,
-    scenario: ScenarioOpt = None,
-):
-    """Predict time to descend, fitting the throttle schedule beta_t(h) by the GA (or a
-    scenario file's descents, with the throttle of the table's predict-descent)."""
+@_command("predict-descent", ga=True)
+def predict_descent(r: _Run, settings, strict: StrictOpt = False, polar: PolarOpt = None,
+                    scenario: ScenarioOpt = None):
+    """Predict time to descend with the throttle schedule beta_t(h): improved's identified
+    idle, or (paper) fitted by the GA; or a scenario file's descents, with the throttle of
+    the table's predict-descent."""
     from . import stages
 
-    with _Run(config, out, json_, quiet, debug, method, force) as r:
-        polar = _check_polar(polar)
-        if scenario is not None:
-            _run_scenarios(r, scenario, "descent", strict, polar)
-            return
-        summary = stages.predict_descent(
-            r.case,
-            r.out,
-            r.settings(workers, seed, profile, executor, scheduler),
-            strict,
-            r.ga_progress("throttle"),
-            polar,
-        )
-        _warn_extrapolations(summary)
-        r.show(summary)
+    polar = _check_polar(polar)
+    if scenario is not None:
+        _run_scenarios(r, scenario, "descent", strict, polar)
+        return
+    summary = stages.predict_descent(r.case, r.out, settings, strict,
+                                     r.ga_progress("throttle"), polar)
+    _warn_extrapolations(summary)
+    r.show(summary)
 
 
-@app.command("report")
-def report_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: MethodOpt = None,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    force: ForceOpt = False,
+@_command("report", progress=False)
+def report_build(
+    r: _Run,
     check_table2: Annotated[
         bool,
-        typer.Option(
-            "--check-table2",
-            help="Exit 1 if any row's MSE exceeds the paper's by more "
-            "than --factor. `--check-table2 FILE` also names the paper table.",
-        ),
+        typer.Option("--check-table2", help="Exit 1 if any row's MSE exceeds the paper's by "
+                     "more than --factor. `--check-table2 FILE` also names the paper table."),
     ] = False,
     table2: Annotated[
         Path | None,
-        typer.Option(
-            "--table2",
-            dir_okay=False,
-            help="Paper Table 2 YAML \\[default: the bundled apm_cli/data/paper/table2.yaml].",
-        ),
+        typer.Option("--table2", dir_okay=False, help="Paper Table 2 YAML \\[default: the "
+                     "bundled apm_cli/data/paper/table2.yaml]."),
     ] = None,
     factor: Annotated[
         float, typer.Option("--factor", min=0.0, help="Allowed ratio ours/paper.")
@@ -666,42 +636,33 @@ def report_cmd(
     from . import report
     from .report import table2 as t2
 
-    with _Run(config, out, json_, True, debug, method, force) as r:
-        result = report.build(r.case, r.out, table2)
-        checked = method or r.case.method
-        rows_key = t2.METHOD_SETS[checked][0]
-        if rows_key not in result["table2"]:
-            raise InputError(f"{r.out / 'paper'}: no paper-method build to report; run "
-                             f"apm run --config {r.case.path} --method paper")
-        if json_:
-            typer.echo(json.dumps(result["table2"], indent=2))
-        else:
-            report.print_table2(out_console, result["table2"], method, factor)
-            out_console.print(f"report: {result['html']}")
-        if check_truth:
-            _check_truth(dataclasses.replace(r.case, method=checked), result["truth"])
-        if check_table2:
-            per_row = r.case.table2_factors
-            failing = report.check_table2(result["table2"][rows_key], factor, per_row)
-            for row in failing:
-                allowed = row["allowed"]
-                err_console.print(
-                    f"[red]{t2.LABELS[row['name']]} ({checked}): MSE {row['mse']:.4g} "
-                    f"{row['unit']} is {row['ratio']:.3g} x the paper's {row['paper_mse']:.4g} "
-                    f"(allowed {allowed:g} x)[/red]",
-                    highlight=False,
-                )
-            if failing:
-                raise typer.Exit(1)
-            extra = "".join(
-                f", {t2.LABELS[k]} within {v:g} x (see {r.case.path})"
-                for k, v in sorted(per_row.items())
-            )
+    result = report.build(r.case, r.out, table2)
+    checked = r.method or r.case.method
+    rows_key = t2.METHOD_SETS[checked][0]
+    if rows_key not in result["table2"]:
+        raise InputError(f"{r.out / 'paper'}: no paper-method build to report; run "
+                         f"apm run --config {r.case.path} --method paper")
+    if r.as_json:
+        typer.echo(json.dumps(result["table2"], indent=2))
+    else:
+        report.print_table2(out_console, result["table2"], r.method, factor)
+        out_console.print(f"report: {result['html']}")
+    if check_truth:
+        _check_truth(dataclasses.replace(r.case, method=checked), result["truth"])
+    if check_table2:
+        per_row = r.case.table2_factors
+        failing = report.check_table2(result["table2"][rows_key], factor, per_row)
+        for row in failing:
             err_console.print(
-                f"[green]Table 2 check ({checked} method): every row within {factor:g} x "
-                f"the paper's MSE{extra}[/green]",
-                highlight=False,
-            )
+                f"[red]{t2.LABELS[row['name']]} ({checked}): MSE {row['mse']:.4g} "
+                f"{row['unit']} is {row['ratio']:.3g} x the paper's {row['paper_mse']:.4g} "
+                f"(allowed {row['allowed']:g} x)[/red]", highlight=False)
+        if failing:
+            raise typer.Exit(1)
+        extra = "".join(f", {t2.LABELS[k]} within {v:g} x (see {r.case.path})"
+                        for k, v in sorted(per_row.items()))
+        err_console.print(f"[green]Table 2 check ({checked} method): every row within "
+                          f"{factor:g} x the paper's MSE{extra}[/green]", highlight=False)
 
 
 def _check_truth(case, rows: list[dict]) -> None:
@@ -734,48 +695,35 @@ RunMethodOpt = Annotated[
     typer.Option("--method", help="Which methods to build: improved (into OUT), paper (into "
                  "OUT/paper) or both."),
 ]
+RunForceOpt = Annotated[bool, typer.Option("--force", help="Rerun every stage.")]
 
 
-@app.command("run")
-def run_cmd(
-    config: ConfigOpt = DEFAULT_CONFIG,
-    out: OutOpt = None,
-    method: RunMethodOpt = RunMethod.both,
-    json_: JsonOpt = False,
-    quiet: QuietOpt = False,
-    debug: DebugOpt = False,
-    workers: WorkersOpt = None,
-    seed: SeedOpt = None,
-    profile: ProfileOpt = None,
-    executor: ExecutorOpt = None,
-    scheduler: SchedulerOpt = None,
-    force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
-    allow_dropped: AllowDroppedOpt = False,
-):
-    """Every stage and the report, skipping stages whose recorded input hashes are
-    unchanged."""
+@_command("run", ga=True, own=("method", "force"), method=(RunMethodOpt, RunMethod.both),
+          force=(RunForceOpt, False))
+def run_all(r: _Run, settings, method: RunMethod, force: bool,
+        allow_dropped: AllowDroppedOpt = False):
+    """Every stage and the report, skipping the stages that are up to date (their lineage
+    manifests match the case, their inputs and the GA settings)."""
     from . import run
 
     methods = run.RUN_METHODS if method is RunMethod.both else (method.value,)
-    with _Run(config, out, json_, quiet, debug) as r:
-        settings = r.settings(workers, seed, profile, executor, scheduler)
 
-        def on_stage(row):
-            if not json_:
-                err_console.print(f"{row['stage']:16s} {row['method']:9s} {row['status']:8s} "
-                                  f"{row['reason']}", highlight=False, markup=False)
-            for w in row["warnings"]:
-                err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
-                                  soft_wrap=True)
+    def on_stage(row):
+        if not r.as_json:
+            err_console.print(f"{row['stage']:16s} {row['method']:9s} {row['status']:8s} "
+                              f"{row['reason']}", highlight=False, markup=False)
+        for w in row["warnings"]:
+            err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
+                              soft_wrap=True)
 
-        result = run.run_case(r.case, r.out, settings, methods, force, on_stage,
-                              r.ga_progress("GA"), allow_dropped=allow_dropped)
-        if json_:
-            typer.echo(json.dumps(result, indent=2, default=str))
-        elif result["report"] is not None:
-            out_console.print(f"report: {result['report']['html']}")
-        else:
-            out_console.print(f"no report: it needs the improved method's build in {r.out}")
+    result = run.run_case(r.case, r.out, settings, methods, force, on_stage,
+                          r.ga_progress("GA"), allow_dropped=allow_dropped)
+    if r.as_json:
+        typer.echo(json.dumps(result, indent=2, default=str))
+    elif result["report"] is not None:
+        out_console.print(f"report: {result['report']['html']}")
+    else:
+        out_console.print(f"no report: it needs the improved method's build in {r.out}")
 
 
 @app.command("init")
