@@ -74,7 +74,7 @@ report:
   # quadratic in M follows: Eq. (4)'s certified least-squares optimum on it is
   # 668,469 lbf^2 (5.45 x the paper's 122,675 on its own table), and 471,757 lbf^2
   # (3.85 x) with one Eq. (4) per rating band (improved). Out of reach with the
-  # paper's thrust form on these data (README, "Table 2"); the factor still fails
+  # paper's thrust form on these data (docs/results.md, "Table 2"); the factor still fails
   # any regression beyond it.
   # dh/dt (descent): the joint identification's physical parts (issue 13: C_D 0.4 % RMS from
   # the truth, thrust 0.2 %) leave 8.0 (ft/min)^2 of descent-rate MSE, 1.6 x the paper's

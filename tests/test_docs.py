@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCS = ["README.md", "docs/method.md", "docs/data.md", "datasets/README.md"]
+DOCS = ["README.md", "docs/method.md", "docs/data.md", "docs/results.md", "docs/scenarios.md",
+        "docs/ga.md", "datasets/README.md"]
 
 
 def _tracked_text_files() -> list[Path]:

@@ -5,7 +5,7 @@ may ask for the same family with other degrees (``models.thrust.degrees:
 [mach, altitude]``); e.g. [4, 2] fits the bundled JT9D-like table 5.6x better
 but moves the thrust along the climb *farther* from the real engine's (the
 reference engine's lapse is not the target's), so both methods default to
-Eq. (4) (README, "thrust model").
+Eq. (4) (docs/method.md, "Eq. (4)").
 """
 
 from __future__ import annotations
