@@ -135,16 +135,8 @@ def main_callback(
 class _Run:
     """Shared plumbing of every command: errors, output folder, progress, summary."""
 
-    def __init__(
-        self,
-        config: Path,
-        out: Path | None,
-        as_json: bool,
-        quiet: bool,
-        debug: bool,
-        method: str | None = None,
-        force: bool = False,
-    ):
+    def __init__(self, config: Path, out: Path | None, as_json: bool, quiet: bool, debug: bool,
+                 method: str | None = None, force: bool = False):
         self.config, self.as_json, self.quiet, self.debug = config, as_json, quiet, debug
         self.method = method
         self._out = out
@@ -204,15 +196,9 @@ class _Run:
         """A rich progress bar of GA runs on stderr, fed by the library's callback."""
         if self.quiet or not err_console.is_terminal:
             return None
-        bar = Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("{task.fields[info]}"),
-            TimeElapsedColumn(),
-            console=err_console,
-            transient=True,
-        )
+        bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                       TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+                       console=err_console, transient=True)
         self._bar = bar
         task = bar.add_task(label, total=None, info="")
         bar.start()
@@ -221,11 +207,8 @@ class _Run:
         def report(run, generation, best_mse, done, total_runs=None):
             if done:
                 state["runs"] += 1
-            bar.update(
-                task,
-                completed=state["runs"],
-                info=f"run {run + 1} gen {generation} best MSE {best_mse:.4g}",
-            )
+            bar.update(task, completed=state["runs"],
+                       info=f"run {run + 1} gen {generation} best MSE {best_mse:.4g}")
 
         return report
 
@@ -253,11 +236,8 @@ class _Run:
             raise typer.Exit(143 if terminated else 130)
         if self.debug:
             traceback.print_exception(exc)
-        err_console.print(
-            f"[red]internal error: {type(exc).__name__}: {escape(str(exc))}[/red]",
-            highlight=False,
-            soft_wrap=True,
-        )
+        err_console.print(f"[red]internal error: {type(exc).__name__}: {escape(str(exc))}[/red]",
+                          highlight=False, soft_wrap=True)
         raise typer.Exit(1)
 
     def _fail(self, exc: ApmError):
@@ -338,17 +318,10 @@ def _print_fits(summary: dict):
         iv = f.get("interval")
         gap = f.get("gap")
         negative_gap |= gap is not None and gap < 0
-        t.add_row(
-            name,
-            _fmt(f["mse"], ".4g"),
-            f.get("unit", ""),
-            _fmt(f["rmse"], ".4g"),
-            _fmt(f["max_abs_error"], ".4g"),
-            str(f["n"]),
-            f"{iv[0]:.5g}..{iv[1]:.5g}" if iv else "-",
-            str(f.get("solver", "")),
-            _fmt(gap, ".2e"),
-        )
+        t.add_row(name, _fmt(f["mse"], ".4g"), f.get("unit", ""), _fmt(f["rmse"], ".4g"),
+                  _fmt(f["max_abs_error"], ".4g"), str(f["n"]),
+                  f"{iv[0]:.5g}..{iv[1]:.5g}" if iv else "-", str(f.get("solver", "")),
+                  _fmt(gap, ".2e"))
     out_console.print(t)
     if negative_gap:
         out_console.print(_NEGATIVE_GAP_NOTE)
@@ -367,25 +340,15 @@ def _print_errors(summary: dict):
         for band in ("all", "below_crossover", "above_crossover"):
             b = summary["errors"].get(q, {}).get(band)
             if b:
-                t.add_row(
-                    label,
-                    band.replace("_", " "),
-                    str(b["n"]),
-                    _fmt(b["mse"], ".4g"),
-                    _fmt(b["mean_error"], ".4g"),
-                    unit,
-                    _fmt(b["mape_pct"], ".3f"),
-                    _fmt(b["min_pct"], "+.3f"),
-                    _fmt(b["max_pct"], "+.3f"),
-                )
+                t.add_row(label, band.replace("_", " "), str(b["n"]), _fmt(b["mse"], ".4g"),
+                          _fmt(b["mean_error"], ".4g"), unit, _fmt(b["mape_pct"], ".3f"),
+                          _fmt(b["min_pct"], "+.3f"), _fmt(b["max_pct"], "+.3f"))
     out_console.print(t)
     out_console.print("MSE in unit^2; mean error = mean(predicted - table) in unit; "
                       "percent errors relative to the table.")
     c = summary["convergence"]
-    out_console.print(
-        f"step {c['step_ft']:g} ft; halving it changes no time by more than "
-        f"{c['max_change_halving_min']:.2e} min"
-    )
+    out_console.print(f"step {c['step_ft']:g} ft; halving it changes no time by more than "
+                      f"{c['max_change_halving_min']:.2e} min")
     if "throttle" in summary:
         _print_throttle(summary["throttle"])
     for f in summary.get("failures", []) + summary.get("notes", []):
