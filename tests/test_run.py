@@ -50,7 +50,8 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None)
                             "reference_engine")})
     doc["schedules"] = ref["schedules"]
     doc["models"] = ref["models"]
-    doc["report"] = ref["report"]
+    doc["report"] = ref["report"]  # its table2_factors were set for its identification form:
+    doc["identification"] = ref["identification"]
     if profile is not None:
         doc["ga"]["profile"] = profile
     case_path.write_text(yaml.safe_dump(doc, sort_keys=False))
