@@ -516,9 +516,11 @@ def load_case(path: str | Path) -> Case:
     flags = {f: getattr(Improvements, f) for f in Improvements.__dataclass_fields__}
     im = r.section(top.get("improved"), "improved", set(flags) | set(REMOVED_FLAGS), set())
     improvements = {f: r.value(im, f, f"improved.{f}", bool, d) for f, d in flags.items()}
-    notes = tuple(f"{path}: improved.{f}: removed (improved always runs the joint "
-                  "identification, which made it inert: docs/method.md, \"Removed flags\"); "
-                  "this value is ignored, delete the line" for f in REMOVED_FLAGS if f in im)
+    notes = tuple(f"{path}: improved.{f}: removed, " + (
+        "improved always runs it (method: paper is the method without it)"
+        if f == "joint_identification" else "inert since improved always runs the joint "
+        "identification") + "; this value is ignored, delete the line (docs/method.md, "
+        "\"Removed flags\")" for f in REMOVED_FLAGS if f in im)
     if method == "improved":
         for key in ("sweep_deg", "thickness_to_chord"):  # the physical polar's wave term
             if isinstance(top.get("aircraft"), dict) and a.get(key) is None:
