@@ -113,11 +113,10 @@ def _throttle_line(t: dict) -> str:
 
 
 THROTTLE_NOTE = (
-    "A throttle schedule fitted to the descent table's times (method paper, or improved "
-    "without derived_throttle) makes the time-to-descend row an in-sample fit, not a "
-    "prediction. The "
-    "derived throttle (improved) is fitted to the throttle settings that reproduce the descent "
-    "table's rates, so time to descend is in-sample with respect to those rates, not the times."
+    "A throttle schedule fitted to the descent table's times (method paper) makes the "
+    "time-to-descend row an in-sample fit, not a prediction. The idle thrust of improved's "
+    "joint identification is fitted to the descent tables' rates, so time to descend is "
+    "in-sample with respect to those rates, not the times."
 )
 
 
