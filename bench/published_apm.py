@@ -107,8 +107,14 @@ def main() -> None:
         "|---|---|---|---|---|",
     ]
     descents = {}
-    for scaling in ("takeoff", "reference_point", "interpolated"):
-        thrust = apm.thrust.for_engines(dataclasses.replace(case.engines, scaling=scaling))
+    takeoff = apm.thrust.for_engines(dataclasses.replace(case.engines, scaling="takeoff"))
+    variants = [(sc, apm.thrust.for_engines(dataclasses.replace(case.engines, scaling=sc)))
+                for sc in ("takeoff", "reference_point", "interpolated")]
+    # How far from the take-off ratio the thrust would have to be for the chain to close:
+    # another rating of either engine (e.g. the CFM56-3B-1's 20,000 lbf is x 0.91).
+    variants += [(f"takeoff, thrust x {k:.2f}", takeoff.with_scaling(
+        ratio_takeoff=takeoff.ratio_takeoff * k)) for k in (0.95, 0.90)]
+    for scaling, thrust in variants:
         c = climb(apm, thrust, s)
         descents[scaling] = descent(apm, thrust, s)
         lines.append(f"| {scaling} | {c['rate_min_pct']:+.1f} .. {c['rate_max_pct']:+.1f} % "
