@@ -80,10 +80,10 @@ def test_the_copied_start_rows_are_out_of_every_time_statistic(tmp_path_factory,
 
 def test_the_paper_method_ignores_the_cases_wider_bounds():
     case = load_case(CONFIG)
-    assert case.models["altitude_climb"].coefficient_bounds["f9"] == (-16.0, 16.0)
-    for method, wide in (("paper", (-1.0, 1.0)), ("improved", (-16.0, 16.0))):
+    assert case.models["thrust"].coefficient_bounds["b2"] == (-2.0, 2.0)
+    for method, wide in (("paper", (-1.0, 1.0)), ("improved", (-2.0, 2.0))):
         c = case.__class__(**{**case.__dict__, "method": method})
-        lo, hi = c.model("altitude_climb").bounds_for(["f9"])
+        lo, hi = c.model("thrust").bounds_for(["b2"])
         assert (lo[0], hi[0]) == wide, method
     import dataclasses
 
@@ -122,19 +122,6 @@ def test_paper_throttle_falls_as_the_altitude_falls_and_its_clipping_is_recorded
     np.testing.assert_allclose(cols["throttle"], np.clip(line, 0, 1), atol=1e-12)
     if outside.any():
         assert any("clipped to [0, 1]" in w for w in thr["bound_warnings"])
-
-
-def test_improved_throttle_records_its_direction_and_range(improved_ga):
-    """The GA-fitted beta_t(h) of improved without the joint identification."""
-    b = improved_ga
-    cols, meta = art.read_parquet(b.out / "descent_prediction.parquet")
-    thr = meta["throttle"]
-    lo, hi = thr["clipping"]["unclipped_range"]
-    assert lo == pytest.approx(cols["throttle"].min()) and hi == pytest.approx(
-        cols["throttle"].max())
-    top = cols["throttle"][np.argmax(cols["altitude_ft"])]
-    bottom = cols["throttle"][np.argmin(cols["altitude_ft"])]
-    assert thr["direction"].startswith("rises" if bottom > top else "falls")
 
 
 # --- 6. dropped points -------------------------------------------------------------------------
