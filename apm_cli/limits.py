@@ -144,40 +144,18 @@ def _with_velocity(ranges, velocity, phase):
     return ranges
 
 
-def climb_table(model, table) -> list[dict]:
-    """Extrapolations of the table's climb re-prediction (every weight, every node)."""
-    from . import predict
-
-    used = {"mach": [], "cl": [], "altitude_ft": [], "weight_kg": []}
-    for w in np.unique(table["weight_kg"]):
-        rows = {k: v[table["weight_kg"] == w] for k, v in table.items()}
-        nodes, _, _ = predict.quadrature_nodes(rows["altitude_ft"], predict.breaks_ft(model),
-                                               model.step_ft)
-        h = np.concatenate([nodes, rows["altitude_ft"]])
-        state = predict.flight_state(model.velocity, model.thrust, h,
-                                     predict._mass_fn(model, rows)(h))
-        rate, cl, _, _ = predict.rates(state, 1.0, model.polar, model.wing_area_m2)
-        ok = rate > 0
-        used["mach"].append(state.mach[ok])
-        used["cl"].append(cl[ok])
-        used["altitude_ft"].append(h)
-        used["weight_kg"].append(np.array([w]))
-    used = {k: np.concatenate(v) for k, v in used.items()}
+def climb_table(model, used: dict) -> list[dict]:
+    """Extrapolations of the table's climb re-prediction at the states it flew
+    (``predict.used_states``: every weight, node and level)."""
     ranges = model_ranges(model.thrust, model.polar, model.altitude.weight_range_kg,
                           "altitude model")
     return extrapolations(_with_velocity(ranges, model.velocity, "climb"), used)
 
 
-def descent_table(model, table, throttle) -> list[dict]:
-    """Extrapolations of the table's descent re-prediction (every node)."""
-    from . import predict
-
-    path = predict.descent_path(model, table, model.step_ft)
-    h = np.concatenate([path.nodes, table["altitude_ft"]])
-    state = predict.flight_state(model.velocity, model.thrust, h, model.mass_kg(h))
-    _, cl, _, _ = predict.rates(state, throttle(h), model.polar, model.wing_area_m2, -1.0)
+def descent_table(model, used: dict, throttle, table) -> list[dict]:
+    """Extrapolations of the table's descent re-prediction (every node and level)."""
     rng = getattr(throttle, "altitude_range_ft", None) or (
         float(table["altitude_ft"].min()), float(table["altitude_ft"].max()))
     ranges = model_ranges(model.thrust, model.polar, throttle_range_ft=rng)
-    return extrapolations(_with_velocity(ranges, model.velocity, "descent"),
-                          {"mach": state.mach, "cl": cl, "altitude_ft": h})
+    used = {k: used[k] for k in ("mach", "cl", "altitude_ft")}
+    return extrapolations(_with_velocity(ranges, model.velocity, "descent"), used)

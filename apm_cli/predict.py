@@ -1,22 +1,38 @@
-"""Climb and descent trajectories from the APM: time as an integral over altitude.
+"""The trajectory engine: climbs and descents from the APM, time as an integral over altitude.
 
-Along a schedule the rate of climb is a function of altitude alone (with the
-weight known at each altitude), so ``t(h) = t(h0) + int_{h0}^{h} dh / (dh/dt)``
-is a quadrature. The altitude range is cut at every output level, at the
-crossover and at the tropopause (where dh/dt jumps), each piece into sub-intervals of at most
-``step_ft`` with 3-point Gauss-Legendre nodes, so no node sits on a jump.
+Along a speed profile the rate of climb is a function of altitude alone (with the
+mass known at each altitude), so ``t(h) = t(h0) + int_{h0}^{h} dh / (dh/dt)``
+is a quadrature. The altitude range is cut at every output level and at every
+break of the leg (crossover, tropopause, rating breaks: where dh/dt jumps), each
+piece into sub-intervals of at most ``step_ft`` with 3-point Gauss-Legendre nodes,
+so no node sits on a jump. Everything that flies a trajectory goes through
+:func:`fly` (one quadrature, one schedule kinematics, one fixed-point mass loop,
+vectorised over the weights): the table re-predictions here, the scenarios
+(:mod:`apm_cli.scenarios`) and their extrapolation records (:mod:`apm_cli.limits`).
+
+Entry point for a recorded flight (``apm validate``)::
+
+    speed = predict.SampledSpeed(altitude_ft, cas_kt=cas)      # or mach=..., or both
+    leg = predict.Leg(speed, levels_ft, breaks_ft=speed.breaks_ft, step_ft=50.0,
+                      isa_deviation_k=dT, thrust_factor=thrust_temperature_factor(dT))
+    flight = predict.fly(models, leg, mass_levels_kg)           # (W, L) masses, or (W,)
+    t_min, fuel_kg, dist_nm = predict.integrals(flight, len(levels_ft))
+
+``models`` is anything with ``thrust``, ``polar`` and ``wing_area_m2``
+(:class:`ClimbModel`, ``scenarios.ApmModels``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from . import atmosphere as isa
+from . import isa_deviation as dev
 from . import physics, store
 from .errors import ApmError, InputError
-from .units import NM_M, ft_min_to_m_s, ft_to_m, m_s_to_ft_min, m_to_ft  # noqa: F401
+from .units import NM_M, ft_min_to_m_s, ft_to_m, kt_to_m_s, m_s_to_ft_min, m_to_ft  # noqa: F401
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
 MASS_PASSES = 12  # fixed-point passes of the mass from the fuel model (converges in ~4)
@@ -33,24 +49,27 @@ def quadrature_nodes(h_out_ft, breaks_ft, step_ft):
     """Nodes [ft], weights [ft] and the output interval of each node.
 
     ``h_out_ft`` sorted ascending; node ``k`` contributes ``weight[k] * f(node[k])``
-    to the interval ``(h_out[seg[k]], h_out[seg[k] + 1])``.
+    to the interval ``(h_out[seg[k]], h_out[seg[k] + 1])``. Each piece between two
+    cuts is split into equal sub-intervals as ``np.linspace`` does (``lo + k * step``,
+    the last edge ``hi``), vectorised over the pieces.
     """
     h_out = np.asarray(h_out_ft, dtype=float)
-    nodes, weights, segs = [], [], []
-    for i in range(h_out.size - 1):
-        a, b = h_out[i], h_out[i + 1]
-        cuts = [a] + [x for x in breaks_ft if a < x < b] + [b]
-        for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
-            n = max(1, int(np.ceil((hi - lo) / step_ft - 1e-9)))
-            edges = np.linspace(lo, hi, n + 1)
-            mid = 0.5 * (edges[:-1] + edges[1:])
-            half = 0.5 * (edges[1:] - edges[:-1])
-            nodes.append((mid[:, None] + half[:, None] * _GAUSS_X).ravel())
-            weights.append((half[:, None] * _GAUSS_W).ravel())
-            segs.append(np.full(n * _GAUSS_X.size, i))
-    if not nodes:
+    if h_out.size < 2:
         return np.zeros(0), np.zeros(0), np.zeros(0, dtype=int)
-    return np.concatenate(nodes), np.concatenate(weights), np.concatenate(segs)
+    inner = [b for b in breaks_ft if h_out[0] < b < h_out[-1] and not np.any(h_out == b)]
+    cuts = np.union1d(h_out, inner)
+    lo, hi = cuts[:-1], cuts[1:]
+    n = np.maximum(1, np.ceil((hi - lo) / step_ft - 1e-9)).astype(int)
+    piece = np.repeat(np.arange(lo.size), n)
+    k = np.arange(piece.size) - np.repeat(np.cumsum(n) - n, n)  # sub-interval in its piece
+    step = ((hi - lo) / n)[piece]
+    left = k * step + lo[piece]
+    right = np.where(k + 1 == n[piece], hi[piece], (k + 1) * step + lo[piece])
+    mid, half = 0.5 * (left + right), 0.5 * (right - left)
+    nodes = (mid[:, None] + half[:, None] * _GAUSS_X).ravel()
+    weights = (half[:, None] * _GAUSS_W).ravel()
+    seg = np.searchsorted(h_out, lo, side="right")[piece] - 1
+    return nodes, weights, np.repeat(seg, _GAUSS_X.size)
 
 
 @dataclass
@@ -66,19 +85,42 @@ class FlightState:
     thrust_full_n: np.ndarray
 
 
-def flight_state(velocity, thrust, altitude_ft, mass_kg) -> FlightState:
-    h_m = ft_to_m(np.asarray(altitude_ft, dtype=float))
-    tas = velocity.tas_m_s(h_m, allow_extrapolation=True)
-    dvdh = velocity.dtas_dh(h_m, allow_extrapolation=True)
-    mach = tas / isa.speed_of_sound_m_s(h_m)
+def kinematics(speed, h_m, isa_deviation_k=0.0):
+    """TAS [m/s], Mach and the energy-share factor X along a speed profile at ISA + dT.
+
+    The one schedule kinematics. ``speed`` gives either the Mach number (a CAS/Mach
+    schedule, :class:`SampledSpeed`: ``mach_number(h_m)`` and the ISA ``dtas_dh(h_m)``;
+    CAS <-> Mach depends on the pressure alone, the TAS on the temperature) or the TAS
+    itself (a fitted TAS model: ``tas_m_s(h_m, allow_extrapolation)`` and
+    ``dtas_dh``, per metre of pressure altitude). A ``ScheduleVelocity`` flies its
+    schedule. At dT the pressure-altitude rate is dh/dt T_ISA / T (:mod:`isa_deviation`).
+    """
+    speed = getattr(speed, "schedule", speed)
+    if hasattr(speed, "mach_number"):
+        mach = speed.mach_number(h_m)
+        tas = mach * dev.speed_of_sound_m_s(h_m, isa_deviation_k)
+        dvdh = dev.schedule_dtas_dhp(speed, h_m, isa_deviation_k, mach)
+    else:
+        tas = speed.tas_m_s(h_m, allow_extrapolation=True)
+        mach = tas / dev.speed_of_sound_m_s(h_m, isa_deviation_k)
+        dvdh = speed.dtas_dh(h_m, allow_extrapolation=True)
+    return tas, mach, dev.energy_share_factor(tas, dvdh, h_m, isa_deviation_k)
+
+
+def flight_state(velocity, thrust, altitude_ft, mass_kg, isa_deviation_k=0.0,
+                 thrust_factor=1.0, extrapolate=False) -> FlightState:
+    """The state at pressure altitudes [ft] along a speed profile (:func:`kinematics`);
+    ``thrust_factor`` scales the full thrust (the thrust model's temperature effect)."""
+    h_ft = np.asarray(altitude_ft, dtype=float)
+    h_m = ft_to_m(h_ft)
+    tas, mach, factor = kinematics(velocity, h_m, isa_deviation_k)
+    full = thrust.thrust_n(mach, h_m, 1.0, allow_extrapolation=extrapolate)
     return FlightState(
-        altitude_ft=np.asarray(altitude_ft, dtype=float),
-        mass_kg=np.broadcast_to(np.asarray(mass_kg, dtype=float), h_m.shape).copy(),
-        tas_m_s=tas,
-        mach=mach,
-        factor=isa.energy_share_factor(tas, dvdh),
-        q_pa=isa.dynamic_pressure_pa(mach, h_m),
-        thrust_full_n=thrust.thrust_n(mach, h_m, 1.0),
+        altitude_ft=h_ft, mass_kg=np.broadcast_to(np.asarray(mass_kg, dtype=float),
+                                                  np.broadcast_shapes(np.shape(mass_kg),
+                                                                      h_m.shape)).copy(),
+        tas_m_s=tas, mach=mach, factor=factor, q_pa=isa.dynamic_pressure_pa(mach, h_m),
+        thrust_full_n=full * thrust_factor if np.any(thrust_factor != 1.0) else full,
     )
 
 
@@ -114,10 +156,11 @@ def _horner(poly, cl):
     return out
 
 
-def integrate(rate_m_s, weights_ft, segs, n_out, t0_min):
+def integrate(rate_m_s, weights_ft, segs, n_out, t0_min, one_hot=None):
     """Times [min] at the output levels from the node rates (..., K)."""
     dt_min = weights_ft / m_s_to_ft_min(rate_m_s)  # ft / (ft/min)
-    one_hot = segs[:, None] == np.arange(n_out - 1)[None, :]  # (K, n_out - 1)
+    if one_hot is None:
+        one_hot = segs[:, None] == np.arange(n_out - 1)[None, :]  # (K, n_out - 1)
     per_seg = dt_min @ one_hot
     zero = np.zeros(per_seg.shape[:-1] + (1,))
     return t0_min + np.concatenate([zero, np.cumsum(per_seg, axis=-1)], axis=-1)
@@ -131,19 +174,20 @@ def _node_dt_s(weights_ft, rate_m_s):
 
 def fuel_and_distance(state: FlightState, rate_m_s, weights_ft, segs, n_out,
                       fuel_flow_kg_s=None, fuel0_kg=0.0, distance0_nm=0.0,
-                      from_top=False) -> dict:
+                      from_top=False, pressure_rate_m_s=None) -> dict:
     """Fuel burnt [kg] and still-air distance [NM] at the output levels.
 
     Integrated with the time over altitude at the quadrature nodes of
-    :func:`quadrature_nodes`: ``dt = dh / |dh/dt|``, ``fuel = int ff dt`` and
+    :func:`quadrature_nodes`: ``dt = dHp / |dHp/dt|``, ``fuel = int ff dt`` and
     ``distance = int V cos(gamma) dt`` with ``sin(gamma) = (dh/dt) / V``
     (still air: the tables' ``distance_nm`` is the same integral). ``rate_m_s``
-    is the rate of climb, or of descent, positive; ``fuel_flow_kg_s`` None gives
+    is the rate of climb, or of descent, positive; ``pressure_rate_m_s`` the
+    pressure-altitude rate if not the same (ISA + dT); ``fuel_flow_kg_s`` None gives
     no fuel. Accumulated from the first output level (``fuel0_kg``,
     ``distance0_nm`` there), or with ``from_top`` from the last one downwards
     (a descent, measured from its top). Levels past a non-positive rate are NaN.
     """
-    dt = _node_dt_s(weights_ft, rate_m_s)
+    dt = _node_dt_s(weights_ft, rate_m_s if pressure_rate_m_s is None else pressure_rate_m_s)
     sin_g = np.clip(np.asarray(rate_m_s, dtype=float) / state.tas_m_s, -1.0, 1.0)
     ground = state.tas_m_s * np.sqrt(1.0 - sin_g**2) * dt / NM_M
 
@@ -167,6 +211,208 @@ def fuel_at_nodes(weights_ft, rate_m_s, fuel_flow_kg_s, fuel0_kg=0.0, from_top=F
     if from_top:  # nodes on the last axis: (..., K)
         return fuel0_kg + np.cumsum(burn[..., ::-1], axis=-1)[..., ::-1] - 0.5 * burn
     return fuel0_kg + np.cumsum(burn, axis=-1) - 0.5 * burn
+
+
+# --- the engine ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SampledSpeed:
+    """A recorded speed profile: CAS and/or Mach [or TAS at ``isa_deviation_k``] at
+    pressure altitudes, flown as a Mach number linear in altitude between the samples
+    (CAS and TAS converted to Mach at each sample; with both CAS and Mach the lower
+    TAS, as a CAS/Mach schedule flies). Give its ``breaks_ft`` to the :class:`Leg`:
+    dV/dh jumps at every sample."""
+
+    altitude_ft: tuple
+    cas_kt: tuple | None = None
+    mach: tuple | None = None
+    tas_kt: tuple | None = None
+    isa_deviation_k: float = 0.0
+
+    def __post_init__(self):
+        h = np.asarray(self.altitude_ft, dtype=float)
+        if h.size < 2 or np.any(np.diff(h) <= 0):
+            raise InputError("a speed profile needs two or more strictly ascending altitudes")
+        h_m, ms = ft_to_m(h), []
+        if self.cas_kt is not None:
+            ms.append(isa.cas_to_mach(kt_to_m_s(np.asarray(self.cas_kt, dtype=float)), h_m))
+        if self.mach is not None:
+            ms.append(np.asarray(self.mach, dtype=float))
+        if self.tas_kt is not None:
+            ms.append(kt_to_m_s(np.asarray(self.tas_kt, dtype=float))
+                      / dev.speed_of_sound_m_s(h_m, self.isa_deviation_k))
+        if not ms or any(m.shape != h.shape for m in ms):
+            raise InputError("a speed profile needs cas_kt, mach or tas_kt, one per altitude")
+        object.__setattr__(self, "_h_m", h_m)
+        object.__setattr__(self, "_mach", np.min(ms, axis=0))
+
+    @property
+    def breaks_ft(self) -> tuple:
+        return tuple(float(x) for x in self.altitude_ft)
+
+    def mach_number(self, h_m):
+        return np.interp(h_m, self._h_m, self._mach)
+
+    def dtas_dh(self, h_m):
+        """dV/dh [1/s] at ISA of V = M a: a dM/dh + M da/dh (dM/dh of the piece)."""
+        h = np.asarray(h_m, dtype=float)
+        i = np.clip(np.searchsorted(self._h_m, h, side="right") - 1, 0, self._h_m.size - 2)
+        dm = np.diff(self._mach)[i] / np.diff(self._h_m)[i]
+        a = isa.speed_of_sound_m_s(h)
+        grad = isa.temperature_gradient_k_m(h)
+        return a * dm + self.mach_number(h) * isa.GAMMA * isa.R_AIR * grad / (2.0 * a)
+
+
+@dataclass(frozen=True)
+class Leg:
+    """What the engine flies: a speed profile (:func:`kinematics`) at ISA + dT between
+    output levels ``levels_ft`` (ascending), cut at ``breaks_ft``; a climb at full
+    thrust, or a descent at the throttle ``beta_t(h_ft)``."""
+
+    speed: object
+    levels_ft: np.ndarray
+    breaks_ft: tuple = ()
+    step_ft: float = 50.0
+    climb: bool = True
+    throttle: object = None
+    isa_deviation_k: float = 0.0
+    thrust_factor: float = 1.0
+    extrapolate: bool = False  # thrust model outside its table: allowed (and recorded)
+
+    def state(self, models, altitude_ft, mass_kg) -> FlightState:
+        return flight_state(self.speed, models.thrust, altitude_ft, mass_kg,
+                            self.isa_deviation_k, self.thrust_factor, self.extrapolate)
+
+    def beta(self, altitude_ft):
+        return 1.0 if self.climb else self.throttle(altitude_ft)
+
+
+@dataclass
+class Flight:
+    """The engine's result: nodes (K,) and, per weight, the states and rates (W, K) at
+    the converged masses. ``rate_m_s`` is geometric, ``pressure_rate_m_s`` dHp/dt, both
+    positive in the direction of flight; ``mass_passes`` and ``mass_change_kg`` per
+    weight (0 and 0.0 without the fuel model's mass)."""
+
+    leg: Leg
+    nodes: np.ndarray
+    weights: np.ndarray
+    segs: np.ndarray
+    state: FlightState
+    rate_m_s: np.ndarray
+    pressure_rate_m_s: np.ndarray
+    cl: np.ndarray
+    thrust_n: np.ndarray
+    fuel_flow_kg_s: np.ndarray | None
+    start_kg: np.ndarray
+    mass_passes: np.ndarray = field(default=None)
+    mass_change_kg: np.ndarray = field(default=None)
+
+
+def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) -> Flight:
+    """Fly ``leg`` for every weight at once.
+
+    ``mass_levels_kg`` (W, L) (or (W,): constant) is the mass at the levels that the
+    path starts from (interpolated at the nodes): a table's weight less its fuel burnt,
+    or the start mass. The start is the lowest level of a climb, the top of a descent.
+    With ``fuel`` (a FuelModel) the fuel flow is evaluated, and with ``fuel_mass`` the
+    mass along the path is the start mass less the fuel burnt up to each node, by
+    fixed-point passes per weight (each: rates at the masses, the fuel to each node, new
+    masses) until the masses change by less than MASS_TOLERANCE_KG.
+    """
+    h_lv = np.asarray(leg.levels_ft, dtype=float)
+    nodes, wts, segs = quadrature_nodes(h_lv, leg.breaks_ft, leg.step_ft)
+    m_lv = np.asarray(mass_levels_kg, dtype=float)
+    m_lv = np.broadcast_to(m_lv[:, None] if m_lv.ndim == 1 else m_lv, (m_lv.shape[0], h_lv.size))
+    mass = np.stack([np.interp(nodes, h_lv, m) for m in m_lv])
+    const = leg.state(models, nodes, np.nan)
+    poly = models.polar.cl_polynomial(const.mach, const.altitude_ft)
+    if not callable(poly):  # each power's coefficients contiguous, for _horner
+        poly = np.moveaxis(np.ascontiguousarray(np.moveaxis(poly, -1, 0)), 0, -1)
+    beta = leg.beta(nodes)
+    h_m = ft_to_m(nodes)
+    ratio = dev.temperature_ratio(h_m, leg.isa_deviation_k)
+    terms = None
+    if fuel is not None:
+        terms = (fuel.climb_terms(beta * const.thrust_full_n, const.mach, h_m) if leg.climb
+                 else fuel.descent_kg_s(h_m))
+    sign = 1.0 if leg.climb else -1.0
+
+    def evaluate(m):
+        state = replace(const, mass_kg=m)
+        rate, cl, _, thrust = rates(state, beta, models.polar, models.wing_area_m2, sign, poly)
+        ff = None
+        if fuel is not None:
+            ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, terms) if leg.climb
+                  else np.broadcast_to(terms, rate.shape))
+        return rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff
+
+    start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
+    out = [np.array(x) if x is not None else None for x in evaluate(mass)]
+    W = mass.shape[0]
+    passes, change = np.zeros(W, dtype=int), np.zeros(W)
+    if fuel is not None and fuel_mass:
+        active = np.arange(W)
+        for _ in range(MASS_PASSES):
+            new = start[active, None] - fuel_at_nodes(wts, out[1][active], out[4][active],
+                                                      from_top=not leg.climb)
+            # Past a stall (no time, so no fuel) the masses stay as they were: those
+            # levels are not predicted, and NaN rates would spread through integrate().
+            new = np.where(np.isfinite(new), new, mass[active])
+            change[active] = np.max(np.abs(new - mass[active]), axis=-1, initial=0.0)
+            passes[active] += 1
+            mass[active] = new
+            moved = change[active] >= MASS_TOLERANCE_KG
+            for j, x in enumerate(evaluate(mass[active])):
+                if x is not None:
+                    out[j][active] = x
+            active = active[moved]
+            if not active.size:
+                break
+    rate, rate_p, cl, thrust, ff = out
+    return Flight(leg, nodes, wts, segs, replace(const, mass_kg=mass), rate, rate_p, cl, thrust,
+                  ff, start, passes, change)
+
+
+def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):
+    """Times [min], fuel burnt [kg] (None without a fuel model) and still-air distance
+    [NM] at the levels (W, L), ascending; a climb's from its first level, a descent's
+    time from its lowest level and its fuel and distance from its top. Per weight (the
+    same sums for one weight or many)."""
+    n = np.size(flight.leg.levels_ft)
+    one_hot = (flight.segs[:, None] == np.arange(n - 1)[None, :]).astype(float)
+    t, f, d = [], [], []
+    for i in range(flight.rate_m_s.shape[0]):
+        st = replace(flight.state, mass_kg=None)
+        t.append(integrate(flight.pressure_rate_m_s[i], flight.weights, flight.segs, n, t0_min,
+                           one_hot))
+        fd = fuel_and_distance(st, flight.rate_m_s[i], flight.weights, flight.segs, n,
+                               None if flight.fuel_flow_kg_s is None else
+                               flight.fuel_flow_kg_s[i], fuel0_kg, distance0_nm,
+                               from_top=not flight.leg.climb,
+                               pressure_rate_m_s=flight.pressure_rate_m_s[i])
+        f.append(fd["fuel_kg"])
+        d.append(fd["distance_nm"])
+    return np.array(t), (None if f[0] is None else np.array(f)), np.array(d)
+
+
+def at_levels(models, leg: Leg, mass_kg):
+    """State, rate (positive in the direction of flight) [m/s], C_L, C_D, thrust [N] and
+    throttle at the leg's levels for masses (..., L)."""
+    h = np.asarray(leg.levels_ft, dtype=float)
+    state = leg.state(models, h, mass_kg)
+    beta = leg.beta(h)
+    rate, cl, cd, thrust = rates(state, beta, models.polar, models.wing_area_m2,
+                                 1.0 if leg.climb else -1.0)
+    return state, rate, cl, cd, thrust, beta
+
+
+def first_stop(flight: Flight) -> list:
+    """Per weight, the index of the first node (in ascending altitude) where the rate is
+    not positive, or None."""
+    bad = ~(flight.pressure_rate_m_s > 0)
+    return [int(np.flatnonzero(b)[0]) if b.any() else None for b in bad]
 
 
 def error_stats(pred, ref, altitude_ft, crossover_ft, initial_condition=None) -> dict:
@@ -278,74 +524,90 @@ def velocity_crossover_m(velocity, schedule) -> float:
     return float(getattr(velocity, "crossover_m", schedule.crossover_altitude_m))
 
 
-def _mass_fn(model, rows):
-    w0 = rows["weight_kg"][0]
+def _mass_levels(model, rows):
+    """The mass at the rows' levels a climb starts from: the table's weight less its
+    fuel burnt (``fuel_burn`` with ``fuel_kg``) or the initial weight."""
+    w = rows["weight_kg"]
     if model.fuel_burn and "fuel_kg" in rows:
-        h, m = rows["altitude_ft"], w0 - rows["fuel_kg"]
-        return lambda x: np.interp(x, h, m)
-    return lambda x: np.full(np.shape(x), w0)
+        return w - rows["fuel_kg"]
+    return np.full(w.shape, w[0])
+
+
+def table_leg(model, h_ft, step_ft, climb=True, throttle=None) -> Leg:
+    """A table's leg: its velocity model between its levels, at ISA."""
+    return Leg(model.velocity, np.asarray(h_ft, dtype=float), tuple(breaks_ft(model)), step_ft,
+               climb, throttle)
+
+
+def _climb_flight(model: ClimbModel, groups, step_ft):
+    """The engine over weights that share their levels: ``groups`` of (rows, ...)."""
+    h = groups[0]["altitude_ft"]
+    leg = table_leg(model, h, step_ft)
+    fl = fly(model, leg, np.stack([_mass_levels(model, r) for r in groups]), model.fuel,
+             model.fuel is not None and model.fuel_mass)
+    t0 = np.array([[r["time_min"][0]] for r in groups])
+    return leg, fl, t0
 
 
 def climb_fuel_flow_kg_s(fuel, state: FlightState, rate_m_s, thrust_n):
-    """The fuel model's climb fuel flow [kg/s] at the node states, or None."""
+    """The fuel model's climb fuel flow [kg/s] at the states, or None."""
     if fuel is None:
         return None
     return fuel.climb_kg_s(thrust_n, state.mach, ft_to_m(state.altitude_ft), rate_m_s)
 
 
-def climb_path(model: ClimbModel, rows, step_ft) -> dict:
-    """One weight's climb: times, fuel and distance at the rows' altitudes.
+def climb_paths(model: ClimbModel, rows_list, step_ft) -> list[dict]:
+    """Climbs of weights that share their levels: times, fuel and distance at the rows'
+    altitudes, where each stopped, and the engine's Flight (:func:`fly`).
 
-    With a fuel model and ``fuel_mass`` the mass along the path is the start
-    level's (the table's weight less its ``fuel_kg`` there, if any) less the
-    predicted fuel burn, solved by fixed-point passes over the whole path
-    (each pass: rates at the current masses, fuel at the nodes, new masses);
-    otherwise it is the table's or the initial weight (:func:`_mass_fn`).
+    With a fuel model and ``fuel_mass`` the mass along the path is the start level's
+    (the table's weight less its ``fuel_kg`` there, if any) less the predicted fuel
+    burn; otherwise the table's or the initial weight (:func:`_mass_levels`).
     """
-    h_out = rows["altitude_ft"]
-    nodes, wts, segs = quadrature_nodes(h_out, breaks_ft(model), step_ft)
-    mass = _mass_fn(model, rows)(nodes)
-    fuel0 = float(rows["fuel_kg"][0]) if "fuel_kg" in rows else 0.0
-    m_start = float(rows["weight_kg"][0]) - fuel0
-    use_fuel_mass = model.fuel is not None and model.fuel_mass
-    passes, change = 0, 0.0
-    while True:
-        state = flight_state(model.velocity, model.thrust, nodes, mass)
-        rate, _, _, thrust = rates(state, 1.0, model.polar, model.wing_area_m2)
-        ff = climb_fuel_flow_kg_s(model.fuel, state, rate, thrust)
-        if not use_fuel_mass or passes >= MASS_PASSES:
-            break
-        new = m_start - fuel_at_nodes(wts, rate, ff)
-        # Past a stall (no time, so no fuel) the masses stay as they were: those
-        # levels are not predicted, and NaN rates would spread through integrate().
-        new = np.where(np.isfinite(new), new, mass)
-        change = float(np.max(np.abs(new - mass), initial=0.0))
-        mass, passes = new, passes + 1
-        if change < MASS_TOLERANCE_KG:
-            state = flight_state(model.velocity, model.thrust, nodes, mass)
-            rate, _, _, thrust = rates(state, 1.0, model.polar, model.wing_area_m2)
-            ff = climb_fuel_flow_kg_s(model.fuel, state, rate, thrust)
-            break
-    t = integrate(rate, wts, segs, h_out.size, rows["time_min"][0])
-    fd = fuel_and_distance(state, rate, wts, segs, h_out.size, ff, fuel0,
-                           float(rows["distance_nm"][0]) if "distance_nm" in rows else 0.0)
-    stop = None
-    bad = np.flatnonzero(~(rate > 0))
-    if bad.size:
-        k = bad[0]
-        stop = (int(segs[k]), float(nodes[k]))
-        t[segs[k] + 1:] = np.nan
-        for v in fd.values():
-            if v is not None:
-                v[segs[k] + 1:] = np.nan
-    return {"time_min": t, "stop": stop, **fd, "mass_passes": passes,
-            "mass_change_kg": change}
+    leg, fl, _ = _climb_flight(model, rows_list, step_ft)
+    t, fuel, dist = integrals(fl)
+    out = []
+    for i, (rows, k) in enumerate(zip(rows_list, first_stop(fl), strict=True)):
+        fuel0 = float(rows["fuel_kg"][0]) if "fuel_kg" in rows else 0.0
+        p = {"time_min": rows["time_min"][0] + t[i], "stop": None,
+             "fuel_kg": None if fuel is None else fuel0 + fuel[i],
+             "fuel_since_start_kg": None if fuel is None else fuel[i],
+             "distance_nm": (float(rows["distance_nm"][0]) if "distance_nm" in rows else 0.0)
+             + dist[i], "mass_passes": int(fl.mass_passes[i]),
+             "mass_change_kg": float(fl.mass_change_kg[i]), "flight": fl, "row": i}
+        if k is not None:
+            p["stop"] = (int(fl.segs[k]), float(fl.nodes[k]))
+            for v in ("time_min", "fuel_kg", "fuel_since_start_kg", "distance_nm"):
+                if p[v] is not None:
+                    p[v][fl.segs[k] + 1:] = np.nan
+        out.append(p)
+    return out
+
+
+def climb_path(model: ClimbModel, rows, step_ft) -> dict:
+    """One weight's climb (:func:`climb_paths`)."""
+    return climb_paths(model, [rows], step_ft)[0]
 
 
 def climb_one_weight(model: ClimbModel, rows, step_ft):
     """Predicted times at the rows' altitudes, and where it stopped."""
     p = climb_path(model, rows, step_ft)
     return p["time_min"], p["stop"]
+
+
+def used_states(flight: Flight, level_states) -> dict:
+    """The states a prediction evaluated its models at (nodes where it flies, and its
+    levels), for :func:`apm_cli.limits.extrapolations`."""
+    ok = flight.pressure_rate_m_s > 0
+    mach = [np.broadcast_to(flight.state.mach, ok.shape)[ok]]
+    cl = [flight.cl[ok]]
+    h = [np.broadcast_to(flight.nodes, ok.shape)[ok]]
+    for st, c in level_states:
+        mach.append(np.ravel(st.mach))
+        cl.append(np.ravel(c))
+        h.append(np.ravel(st.altitude_ft))
+    return {"mach": np.concatenate(mach), "cl": np.concatenate(cl),
+            "altitude_ft": np.concatenate(h), "weight_kg": np.ravel(flight.start_kg)}
 
 
 def fuel_notes(has_model: bool, has_reference: bool, phase: str, reference: str) -> list[str]:
@@ -361,6 +623,20 @@ def fuel_notes(has_model: bool, has_reference: bool, phase: str, reference: str)
     return []
 
 
+def _weights(table) -> list[dict]:
+    """The table's rows of each weight, by weight."""
+    return [{k: v[table["weight_kg"] == w] for k, v in table.items()}
+            for w in np.unique(table["weight_kg"])]
+
+
+def _by_levels(rows_list) -> list[list[int]]:
+    """Indices of the weights that share their levels (one engine call each)."""
+    groups: dict = {}
+    for i, rows in enumerate(rows_list):
+        groups.setdefault(rows["altitude_ft"].tobytes(), []).append(i)
+    return list(groups.values())
+
+
 def predict_climb(case, model: ClimbModel, table) -> dict:
     """Every weight of the table from its first level to its last (section 5.1)."""
     names = ["weight_kg", "altitude_ft", "time_min", "time_pred_min", "error_min", "error_pct",
@@ -370,35 +646,41 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
     if model.fuel is not None:
         names += ["fuel_pred_kg", "fuel_flow_pred_kg_s"]
     cols = {k: [] for k in names + ["initial_condition"]}
-    failures, conv = [], 0.0
-    passes, mass_change = 0, 0.0
+    failures, conv, used = [], 0.0, []
     w_lo, w_hi = model.altitude.weight_range_kg
-    for w in np.unique(table["weight_kg"]):
+    weights = _weights(table)
+    for rows in weights:
+        w = rows["weight_kg"][0]
         if not (w_lo - 1e-6 <= w <= w_hi + 1e-6):
             raise InputError(f"weight {w:g} kg is outside the fitted range {w_lo:g}..{w_hi:g} kg")
-        sel = table["weight_kg"] == w
-        rows = {k: v[sel] for k, v in table.items()}
-        path = climb_path(model, rows, model.step_ft)
-        t, stop = path["time_min"], path["stop"]
-        passes = max(passes, path["mass_passes"])
-        mass_change = max(mass_change, path["mass_change_kg"])
-        t_half, _ = climb_one_weight(model, rows, model.step_ft / 2)
-        conv = max(conv, float(np.nanmax(np.abs(t - t_half), initial=0.0)))
+    paths = [None] * len(weights)
+    for group in _by_levels(weights):
+        rows_list = [weights[i] for i in group]
+        for i, p in zip(group, climb_paths(model, rows_list, model.step_ft), strict=True):
+            paths[i] = p
+        for i, p in zip(group, climb_paths(model, rows_list, model.step_ft / 2), strict=True):
+            conv = max(conv, float(np.nanmax(np.abs(paths[i]["time_min"] - p["time_min"]),
+                                             initial=0.0)))
+    passes = max(p["mass_passes"] for p in paths)
+    mass_change = max(p["mass_change_kg"] for p in paths)
+    for rows, path in zip(weights, paths, strict=True):
+        t, stop, w = path["time_min"], path["stop"], rows["weight_kg"][0]
         h = rows["altitude_ft"]
+        keep = np.ones(h.size, dtype=bool)
         if stop is not None:
             failures.append(
                 f"weight {w:,.0f} kg: cannot climb past {stop[1]:,.0f} ft (thrust below drag); "
                 f"stopped after {h[stop[0]]:,.0f} ft"
             )
             keep = np.arange(h.size) <= stop[0]
-        else:
-            keep = np.ones(h.size, dtype=bool)
+        fl = path["flight"]
         if model.fuel is not None and model.fuel_mass:
-            mass = rows["weight_kg"] - path["fuel_kg"]
+            mass = fl.start_kg[path["row"]] - path["fuel_since_start_kg"]
         else:
-            mass = _mass_fn(model, rows)(h)
-        state = flight_state(model.velocity, model.thrust, h, mass)
-        rate, cl, cd, thrust = rates(state, 1.0, model.polar, model.wing_area_m2)
+            mass = _mass_levels(model, rows)
+        state, rate, cl, cd, thrust, _ = at_levels(model, fl.leg, mass)
+        used.append(used_states(replace(fl, start_kg=np.unique(table["weight_kg"])),
+                                [(state, cl)]))
         ref_model = model.altitude.roc_at(rows["weight_kg"], h, rows["time_min"],
                                           allow_extrapolation=True)
         ref = rows.get("roc_ft_min", ref_model)
@@ -435,8 +717,12 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
     if model.fuel is not None and model.fuel_mass:
         convergence.update(mass_passes=passes, mass_last_change_kg=mass_change)
     notes = fuel_notes(model.fuel is not None, "fuel_kg" in table, "climb", "fuel_kg")
+    from . import limits
+
+    used = {k: np.concatenate([u[k] for u in used]) for k in used[0]}
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": convergence, "notes": notes,
+            "extrapolations": limits.climb_table(model, used),
             "mass_source": ("fuel model" if model.fuel is not None and model.fuel_mass else
                             "table fuel_kg" if model.fuel_burn and "fuel_kg" in table else
                             "initial weight")}
@@ -511,68 +797,45 @@ def descent_times(model: DescentModel, path: DescentPath, throttle_nodes):
     return integrate(rate, path.weights, path.segs, path.h_out.size, path.t0), rate
 
 
-def descent_mass_from_fuel(model: DescentModel, table, throttle) -> tuple[DescentModel, dict]:
-    """The descent model with its mass along the path from the fuel model's idle
-    burn from the top-of-descent weight down: fixed-point passes, each one a
-    descent at the current masses, its fuel, and new masses at the nodes and levels."""
-    h = table["altitude_ft"]
-    passes, change = 0, 0.0
-    while passes < MASS_PASSES:
-        path = descent_path(model, table, model.step_ft)
-        _, rate = descent_times(model, path, throttle(path.nodes))
-        ff = model.fuel.descent_kg_s(ft_to_m(path.nodes))
-        at_levels = fuel_and_distance(path.state, rate, path.weights, path.segs, h.size, ff,
-                                      from_top=True)["fuel_kg"]
-        x = np.concatenate([path.nodes, h])
-        m = model.weight_kg - np.concatenate([fuel_at_nodes(path.weights, rate, ff,
-                                                            from_top=True), at_levels])
-        order = np.argsort(x, kind="stable")
-        m = np.where(np.isfinite(m), m, model.mass_kg(x))  # past a failure: as they were
-        change = float(np.max(np.abs(m - model.mass_kg(x)), initial=0.0))
-        model = replace(model, mass_profile=(x[order], m[order]))
-        passes += 1
-        if change < MASS_TOLERANCE_KG:
-            break
-    return model, {"mass_passes": passes, "mass_last_change_kg": change}
-
-
 def predict_descent(case, model: DescentModel, table, throttle) -> dict:
     """The descent table's levels from its lowest up to its highest (section 5.2).
 
     Fuel (with a fuel model) and still-air distance are measured from the top of
-    descent, the table's highest level, where the descent starts at ``weight_kg``.
+    descent, the table's highest level, where the descent starts at ``weight_kg``;
+    with the fuel model's mass (``fuel_mass``) the mass along the path is that less
+    the idle burn from the top (:func:`fly`).
     """
-    mass_conv = {}
-    if model.fuel is not None and model.fuel_mass:
-        model, mass_conv = descent_mass_from_fuel(model, table, throttle)
-    path = descent_path(model, table, model.step_ft)
-    t, rate = descent_times(model, path, throttle(path.nodes))
-    ff = None if model.fuel is None else model.fuel.descent_kg_s(ft_to_m(path.nodes))
-    fd = fuel_and_distance(path.state, rate, path.weights, path.segs, table["altitude_ft"].size,
-                           ff, from_top=True)
-    half = descent_path(model, table, model.step_ft / 2)
-    t_half, _ = descent_times(model, half, throttle(half.nodes))
-    failures = []
-    bad = np.flatnonzero(~(rate > 0))
     h = table["altitude_ft"]
-    if bad.size:
-        k = bad[0]
-        failures.append(f"weight {model.weight_kg:,.0f} kg: no descent at {path.nodes[k]:,.0f} ft "
+    fuel_mass = model.fuel is not None and model.fuel_mass
+
+    def flight(step_ft):
+        leg = table_leg(model, h, step_ft, climb=False, throttle=throttle)
+        return fly(model, leg, model.mass_kg(h)[None], model.fuel, fuel_mass)
+
+    fl = flight(model.step_ft)
+    t0 = float(table["time_min"][0])
+    (t,), fuel, (dist,) = integrals(fl, t0)
+    fd = {"fuel_kg": None if fuel is None else fuel[0], "distance_nm": dist}
+    (t_half,), _, _ = integrals(flight(model.step_ft / 2), t0)
+    failures = []
+    k = first_stop(fl)[0]
+    if k is not None:
+        failures.append(f"weight {model.weight_kg:,.0f} kg: no descent at {fl.nodes[k]:,.0f} ft "
                         "(thrust at or above drag)")
-        t[path.segs[k] + 1:] = np.nan
+        t[fl.segs[k] + 1:] = np.nan
         for v in fd.values():
             if v is not None:
-                v[:path.segs[k] + 1] = np.nan
-    state = flight_state(model.velocity, model.thrust, h, model.mass_kg(h))
-    rate_out, cl, cd, thrust = rates(state, throttle(h), model.polar, model.wing_area_m2, -1.0)
+                v[:fl.segs[k] + 1] = np.nan
+    mass = model.weight_kg - fd["fuel_kg"] if fuel_mass else model.mass_kg(h)
+    state, rate_out, cl, cd, thrust, beta = at_levels(model, fl.leg, mass)
     ref_model = model.altitude.roc_at(None, h, table["time_min"], allow_extrapolation=True)
     ref = table.get("rod_ft_min", ref_model)
     err = t - table["time_min"]
-    columns = {"altitude_ft": h, "weight_kg": model.mass_kg(h),
+    columns = {"altitude_ft": h, "weight_kg": mass,
                "time_min": table["time_min"], "time_pred_min": t, "error_min": err,
                "error_pct": 100 * err / table["time_min"], "rod_ft_min": ref,
                "rod_pred_ft_min": m_s_to_ft_min(rate_out), "rod_model_ft_min": ref_model,
-               "throttle": throttle(h), "tas_m_s": state.tas_m_s, "mach": state.mach,
+               "throttle": beta, "tas_m_s": state.tas_m_s, "mach": state.mach,
                "cl": cl, "cd": cd, "thrust_n": thrust, "descent_factor": state.factor,
                "distance_pred_nm": fd["distance_nm"],
                # The descent is integrated from the table's first level and time.
@@ -591,9 +854,15 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
                                          model.crossover_ft, top)
             errors["fuel"]["excludes"] = "the top of descent (the start, fuel 0)"
     conv = float(np.nanmax(np.abs(t - t_half), initial=0.0))
+    mass_conv = ({"mass_passes": int(fl.mass_passes[0]),
+                  "mass_last_change_kg": float(fl.mass_change_kg[0])} if fuel_mass else {})
     notes = fuel_notes(model.fuel is not None, has_weights, "descent", "changing weight_kg")
+    from . import limits
+
     return {"columns": columns, "errors": errors, "failures": failures, "notes": notes,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv,
                             **mass_conv},
+            "extrapolations": limits.descent_table(model, used_states(fl, [(state, cl)]),
+                                                   throttle, table),
             "mass_source": ("fuel model" if mass_conv else "table weight_kg"
                             if model.mass_profile is not None else "top-of-descent weight")}

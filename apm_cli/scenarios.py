@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +51,7 @@ from .models import physical as phys
 from .models import throttle as throttlem
 from .models.thrust_temperature import thrust_temperature_factor
 from .schedule import SpeedSchedule
-from .units import FT_M, ft_to_m, kt_to_m_s, m_s_to_ft_min, m_s_to_kt, m_to_ft
+from .units import ft_to_m, kt_to_m_s, m_s_to_ft_min, m_s_to_kt, m_to_ft
 
 PHASES = ("climb", "descent")
 SCENARIO_KEYS = {"name", "phase", "schedule", "isa_deviation_k", "start", "levels_ft",
@@ -273,6 +273,7 @@ class Start:
     fuel_since_start_kg: np.ndarray | None  # (W, L) at the levels, flight order
     time_ref_min: np.ndarray | None  # (W, L) from the start level, flight order
     distance_ref_nm: np.ndarray | None  # (W, L)
+    mass_levels_kg: np.ndarray | None = None  # (W, L) ascending: the reference's mass there
 
 
 def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> Start:
@@ -291,7 +292,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     table = tables[key]
     groups = ([(float(w), table["weight_kg"] == w) for w in np.unique(table["weight_kg"])]
               if sc.phase == "climb" else [(None, np.ones(table["altitude_ft"].size, bool))])
-    starts, fuel, times, dist = [], [], [], []
+    starts, fuel, times, dist, mass = [], [], [], [], []
     for w, sel in groups:
         h = table["altitude_ft"][sel]
         idx = np.searchsorted(h, h_asc)
@@ -305,6 +306,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
             f = rows.get("fuel_kg")
             starts.append(w - (f[0] if f is not None else 0.0))
             fuel.append(None if f is None else f - f[0])
+            mass.append(None if f is None else w - f)
             times.append(rows["time_min"] - rows["time_min"][0])
             d = rows.get("distance_nm")
             dist.append(None if d is None else d - d[0])
@@ -315,6 +317,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
             starts.append(m[-1] if m is not None else np.nan)
             # Flight order (from the top): fuel burnt since the top, time from the top.
             fuel.append(None if m is None else (m[-1] - m)[::-1])
+            mass.append(m)
             times.append((rows["time_min"][-1] - rows["time_min"])[::-1])
             dist.append(None)
     starts = np.array(starts)
@@ -327,12 +330,18 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
                                         f"(its masses at {h_asc[0]:,.0f} ft: "
                                         f"{', '.join(f'{s:,.1f}' for s in starts)})")
             keep.append(int(k[0]))
-        starts = np.array(sc.weights_kg)
+        given = np.array(sc.weights_kg)
         fuel, times, dist = ([x[k] for k in keep] for x in (fuel, times, dist))
+        # A start mass of the reference's (exactly): its masses; else the reference's burn.
+        mass = [mass[k] if mass[k] is not None and starts[k] == g else
+                None if fuel[i] is None else
+                g - (fuel[i] if sc.phase == "climb" else fuel[i][::-1])
+                for i, (k, g) in enumerate(zip(keep, given, strict=True))]
+        starts = given
     def stack(xs):
         return None if any(x is None for x in xs) else np.array(xs)
 
-    return Start(starts, stack(fuel), stack(times), stack(dist))
+    return Start(starts, stack(fuel), stack(times), stack(dist), stack(mass))
 
 
 # --- the models -----------------------------------------------------------------------
@@ -408,20 +417,14 @@ def _fuel_for(fuel, phase: str):
     return fuel
 
 
-def scenario_state(models: ApmModels, sc: Scenario, altitude_ft, mass_kg) -> predict.FlightState:
-    """predict's FlightState at ISA + dT along the scenario's schedule."""
-    h_ft = np.asarray(altitude_ft, dtype=float)
-    h = ft_to_m(h_ft)
-    dt = sc.isa_deviation_k
-    mach = dev.schedule_mach(sc.schedule, h)
-    tas = mach * dev.speed_of_sound_m_s(h, dt)
-    factor = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(sc.schedule, h, dt, mach), h,
-                                     dt)
-    full = models.thrust.thrust_n(mach, h, 1.0, allow_extrapolation=True)
-    full = full * thrust_temperature_factor(dt, models.corner_k, models.lapse_per_k)
-    return predict.FlightState(
-        altitude_ft=h_ft, mass_kg=np.asarray(mass_kg, dtype=float), tas_m_s=tas, mach=mach,
-        factor=factor, q_pa=isa.dynamic_pressure_pa(mach, h), thrust_full_n=full)
+def leg(models: ApmModels, sc: Scenario, step_ft: float | None = None) -> predict.Leg:
+    """The scenario as the engine's leg: its schedule at its ISA deviation, ascending."""
+    return predict.Leg(
+        sc.schedule, np.sort(np.asarray(sc.levels_ft, dtype=float)), tuple(breaks_ft(models, sc)),
+        models.step_ft if step_ft is None else step_ft, sc.phase == "climb", models.throttle,
+        sc.isa_deviation_k,
+        thrust_temperature_factor(sc.isa_deviation_k, models.corner_k, models.lapse_per_k),
+        extrapolate=True)
 
 
 def breaks_ft(models: ApmModels, sc: Scenario) -> list[float]:
@@ -440,178 +443,62 @@ def breaks_ft(models: ApmModels, sc: Scenario) -> list[float]:
     return sorted(cuts)
 
 
-def quadrature_nodes(h_out_ft, breaks, step_ft):
-    """predict.quadrature_nodes, vectorised over the sub-intervals (the same nodes up to
-    rounding): 3-point Gauss-Legendre on pieces of at most ``step_ft`` between every
-    output level and break."""
-    h_out = np.asarray(h_out_ft, dtype=float)
-    inner = [b for b in breaks if h_out[0] < b < h_out[-1] and not np.any(h_out == b)]
-    cuts = np.union1d(h_out, inner)
-    lo, hi = cuts[:-1], cuts[1:]
-    n = np.maximum(1, np.ceil((hi - lo) / step_ft - 1e-9)).astype(int)
-    piece = np.repeat(np.arange(lo.size), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    k = np.arange(piece.size) - first  # index of the sub-interval within its piece
-    width = (hi - lo)[piece] / n[piece]
-    a = lo[piece] + k * width
-    mid, half = a + 0.5 * width, 0.5 * width
-    gx, gw = predict._GAUSS_X, predict._GAUSS_W
-    nodes = (mid[:, None] + half[:, None] * gx).ravel()
-    weights = (half[:, None] * gw).ravel()
-    seg = np.searchsorted(h_out, lo, side="right")[piece] - 1
-    return nodes, weights, np.repeat(seg, gx.size)
-
-
-def _cumulate(per_ft, weights_ft, segs, n_out):
-    """Running integral over the output levels of node values (..., K) per ft."""
-    one_hot = segs[:, None] == np.arange(n_out - 1)[None, :]
-    per_seg = (per_ft * weights_ft) @ one_hot
-    zero = np.zeros(per_seg.shape[:-1] + (1,))
-    return np.concatenate([zero, np.cumsum(per_seg, axis=-1)], axis=-1)
-
-
-def _mass(start_kg, fuel, h_asc, x_ft):
-    """Mass (W, len(x)) along the path: start mass less the fuel burnt since the start."""
-    start = np.asarray(start_kg, dtype=float)[:, None]
-    if fuel is None:
-        return np.broadcast_to(start, (start.shape[0], np.size(x_ft))).copy()
-    return start - np.stack([np.interp(x_ft, h_asc, f) for f in fuel])
-
-
-def _throttle(models, sc, h_ft):
-    return 1.0 if sc.phase == "climb" else models.throttle(h_ft)
-
-
-@dataclass(frozen=True)
-class PathConstants:
-    """What along a scenario does not depend on the mass, at altitudes ``h_ft`` (K,):
-    the state but its mass, the polar's quartics in C_L, the throttle, T_ISA / T and
-    the fuel model's thrust terms. The mass passes evaluate it once, not per pass."""
-
-    state: predict.FlightState  # mass_kg unset (NaN): each pass sets its own
-    poly: object
-    beta: object
-    ratio: np.ndarray
-    fuel_terms: object  # climb: FuelModel.climb_terms; descent: the idle flow (K,)
-
-
-def path_constants(models: ApmModels, sc: Scenario, h_ft) -> PathConstants:
-    state = scenario_state(models, sc, h_ft, np.nan)
-    beta = _throttle(models, sc, state.altitude_ft)
-    h_m = ft_to_m(state.altitude_ft)
-    fuel_terms = None
-    if models.fuel is not None:
-        fuel_terms = (models.fuel.climb_terms(beta * state.thrust_full_n, state.mach, h_m)
-                      if sc.phase == "climb" else models.fuel.descent_kg_s(h_m))
-    poly = models.polar.cl_polynomial(state.mach, state.altitude_ft)
-    if not callable(poly):  # each power's coefficients contiguous, for predict._horner
-        poly = np.moveaxis(np.ascontiguousarray(np.moveaxis(poly, -1, 0)), 0, -1)
-    return PathConstants(state, poly, beta, dev.temperature_ratio(h_m, sc.isa_deviation_k),
-                         fuel_terms)
-
-
-def _path_quantities(models: ApmModels, sc: Scenario, h_ft, mass, const=None):
-    """Rates and forces at altitudes ``h_ft`` (K,) for masses (W, K); ``const``: the
-    altitudes' :func:`path_constants` if already known."""
-    const = path_constants(models, sc, h_ft) if const is None else const
-    state = replace(const.state, mass_kg=np.asarray(mass, dtype=float))
-    sign = 1.0 if sc.phase == "climb" else -1.0
-    rate, cl, cd, thrust = predict.rates(state, const.beta, models.polar, models.wing_area_m2,
-                                         sign, poly=const.poly)
-    return state, rate, rate * const.ratio, cl, cd, thrust, const.beta  # geometric, dHp/dt
-
-
-def _fuel_flow(models: ApmModels, sc: Scenario, state, rate, thrust, const=None):
-    """The fuel model's fuel flow [kg/s] at the states (W, K), or None."""
-    if models.fuel is None:
-        return None
-    h_m = ft_to_m(state.altitude_ft)
-    if sc.phase == "climb":
-        terms = None if const is None else const.fuel_terms
-        return models.fuel.climb_kg_s(thrust, state.mach, h_m, rate, terms)
-    idle = models.fuel.descent_kg_s(h_m) if const is None else const.fuel_terms
-    return np.broadcast_to(idle, rate.shape)
-
-
-def _model_mass(models, sc, start, nodes, wts, m_nodes, up, const):
-    """Fixed-point passes of the node masses from the fuel model's burn (as
-    predict.climb_path): the start mass less the fuel burnt up to each node."""
-    for _ in range(predict.MASS_PASSES):
-        state, rate, rate_p, _, _, thrust, _ = _path_quantities(models, sc, nodes, m_nodes,
-                                                                const)
-        ff = _fuel_flow(models, sc, state, rate, thrust, const)
-        new = (np.asarray(start.weights_kg, dtype=float)[:, None]
-               - predict.fuel_at_nodes(wts, rate_p, ff, from_top=not up))
-        new = np.where(np.isfinite(new), new, m_nodes)
-        change = float(np.max(np.abs(new - m_nodes), initial=0.0))
-        m_nodes = new
-        if change < predict.MASS_TOLERANCE_KG:
-            break
-    return m_nodes
-
-
-def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None) -> dict:
+def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None,
+                     step_ft: float | None = None) -> dict:
     """Columns (one row per weight and level, flight order), stops and extrapolations."""
-    h_fl = np.asarray(sc.levels_ft, dtype=float)
     up = sc.phase == "climb"
-    h_asc = h_fl if up else h_fl[::-1]
+    lg = leg(models, sc, step_ft)
+    h_asc = lg.levels_ft
     if start is None:
         start = Start(np.asarray(sc.weights_kg, dtype=float), None, None, None)
-    fuel = start.fuel_since_start_kg if models.uses_fuel_burn else None
-    if fuel is not None and not up:
-        fuel = fuel[:, ::-1]  # to ascending altitude
-    nodes, wts, segs = quadrature_nodes(h_asc, breaks_ft(models, sc), models.step_ft)
-    m_nodes = _mass(start.weights_kg, fuel, h_asc, nodes)
-    const = path_constants(models, sc, nodes)
-    if models.fuel is not None and models.fuel_mass:
-        m_nodes = _model_mass(models, sc, start, nodes, wts, m_nodes, up, const)
-    state, rate, rate_p, cl_n, _, thrust_n, _ = _path_quantities(models, sc, nodes, m_nodes,
-                                                                 const)
-    t_asc = predict.integrate(rate_p, wts, segs, h_asc.size, 0.0)
-    ff = _fuel_flow(models, sc, state, rate, thrust_n, const)
-    f_asc = None if ff is None else _cumulate(ff * FT_M / rate_p, wts, segs, h_asc.size)
-    v_nm_min = m_s_to_kt(state.tas_m_s) / 60.0 * np.sqrt(
-        1.0 - np.clip(rate / state.tas_m_s, -1, 1) ** 2)
-    d_asc = _cumulate(v_nm_min / m_s_to_ft_min(rate_p), wts, segs, h_asc.size)
-    if up:
-        t_fl, d_fl, f_fl = t_asc, d_asc, f_asc
-    else:  # from the top down
-        t_fl = (t_asc[:, -1:] - t_asc)[:, ::-1]
-        d_fl = (d_asc[:, -1:] - d_asc)[:, ::-1]
-        f_fl = None if f_asc is None else (f_asc[:, -1:] - f_asc)[:, ::-1]
+    m_lv = start.weights_kg
+    if models.uses_fuel_burn and start.mass_levels_kg is not None:
+        m_lv = start.mass_levels_kg  # the reference's fuel burnt, as the table re-prediction
+    fl = predict.fly(models, lg, m_lv, models.fuel, models.fuel_mass)
+    t_asc, f_asc, d_asc = predict.integrals(fl)
+
+    def flight_order(x):  # ascending (W, L) -> from the start level
+        return x if up else x[:, ::-1]
+
+    t_fl = t_asc if up else (t_asc[:, -1:] - t_asc)[:, ::-1]
+    d_fl, f_fl = flight_order(d_asc), None if f_asc is None else flight_order(f_asc)
     # Stops: the first node (in flight order) where the rate is not positive.
     stops, keep = [], np.ones(t_fl.shape, dtype=bool)
-    for i, w in enumerate(start.weights_kg):
-        bad = np.flatnonzero(~(rate_p[i] > 0))
+    h_fl = np.asarray(sc.levels_ft, dtype=float)
+    for i, w in enumerate(fl.start_kg):
+        bad = np.flatnonzero(~(fl.pressure_rate_m_s[i] > 0))
         if not bad.size:
             continue
         k = bad[0] if up else bad[-1]
-        seg = int(segs[k])
+        seg = int(fl.segs[k])
         last = seg if up else h_asc.size - 1 - (seg + 1)  # last reachable level, flight order
         keep[i, last + 1:] = False
         what = ("cannot climb past" if up else "no descent at")
-        stops.append(f"scenario {sc.name}, {w:,.0f} kg: {what} {nodes[k]:,.0f} ft "
+        stops.append(f"scenario {sc.name}, {w:,.0f} kg: {what} {fl.nodes[k]:,.0f} ft "
                      f"({'thrust below drag' if up else 'thrust at or above drag'}); "
                      f"stopped after {h_fl[last]:,.0f} ft")
     t_fl = np.where(keep, t_fl, np.nan)
     d_fl = np.where(keep, d_fl, np.nan)
-    # States at the levels (flight order).
-    m_lv = _mass(start.weights_kg, fuel, h_asc, h_fl)
-    if f_fl is not None and models.fuel_mass:
-        m_lv = np.where(keep, np.asarray(start.weights_kg, dtype=float)[:, None] - f_fl, m_lv)
-    st, rate_g, rate_lv, cl, cd, thrust, beta = _path_quantities(models, sc, h_fl, m_lv)
+    # States at the levels (ascending, then flight order).
+    m_asc = np.broadcast_to(np.asarray(m_lv, dtype=float).reshape(len(fl.start_kg), -1),
+                            t_asc.shape)
+    if f_asc is not None and models.fuel_mass:
+        m_asc = np.where(flight_order(keep), fl.start_kg[:, None] - f_asc, m_asc)
+    st, rate_lv, cl, cd, thrust, beta = predict.at_levels(models, lg, m_asc)
+    rate_g = rate_lv
+    rate_lv = rate_lv * predict.dev.temperature_ratio(predict.ft_to_m(h_asc), sc.isa_deviation_k)
     W, L = t_fl.shape
-    full = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (W, L))  # noqa: E731
+    full = lambda x: flight_order(np.broadcast_to(np.asarray(x, dtype=float), (W, L)))  # noqa: E731
     rate_name = "roc" if up else "rod"
     cols = {
-        "weight_kg": full(start.weights_kg[:, None]), "altitude_ft": full(h_fl),
+        "weight_kg": np.broadcast_to(fl.start_kg[:, None], (W, L)), "altitude_ft": full(h_asc),
         "time_pred_min": t_fl, "distance_pred_nm": d_fl,
         "tas_kt": full(m_s_to_kt(st.tas_m_s)),
-        "cas_kt": full(m_s_to_kt(isa.mach_to_cas(st.mach, ft_to_m(h_fl)))),
-        "mach": full(st.mach), f"{rate_name}_pred_ft_min": m_s_to_ft_min(rate_lv),
-        f"{rate_name}_geometric_ft_min": m_s_to_ft_min(rate_g), "thrust_n": full(thrust),
-        "drag_n": cd * st.q_pa * models.wing_area_m2, "cl": cl, "cd": cd,
-        f"{sc.phase}_factor": full(st.factor), "mass_kg": m_lv, "throttle": full(beta),
+        "cas_kt": full(m_s_to_kt(isa.mach_to_cas(st.mach, ft_to_m(h_asc)))),
+        "mach": full(st.mach), f"{rate_name}_pred_ft_min": full(m_s_to_ft_min(rate_lv)),
+        f"{rate_name}_geometric_ft_min": full(m_s_to_ft_min(rate_g)), "thrust_n": full(thrust),
+        "drag_n": full(cd * st.q_pa * models.wing_area_m2), "cl": full(cl), "cd": full(cd),
+        f"{sc.phase}_factor": full(st.factor), "mass_kg": full(m_asc), "throttle": full(beta),
     }
     if f_fl is not None:
         cols["fuel_pred_kg"] = np.where(keep, f_fl, np.nan)
@@ -634,11 +521,9 @@ def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None
                     100.0 * (d_fl - start.distance_ref_nm) / start.distance_ref_nm, np.nan)
     keep_flat = keep.ravel()
     columns = {k: np.asarray(v, dtype=float).ravel()[keep_flat] for k, v in cols.items()}
-    used = {"mach": np.concatenate([state.mach, st.mach]),
-            "altitude_ft": np.concatenate([nodes, h_fl]),
-            "cl": np.concatenate([cl_n[rate_p > 0], cl[keep]]),
-            "weight_kg": m_lv[keep]}
-    return {"columns": columns, "stops": stops,
+    used = predict.used_states(fl, [(st, np.where(flight_order(keep), cl, np.nan))])
+    used["weight_kg"] = full(m_asc)[keep]
+    return {"columns": columns, "stops": stops, "flight": fl,
             "extrapolations": limits.extrapolations(_ranges(models, sc), used,
                                                     sc.isa_deviation_k)}
 
