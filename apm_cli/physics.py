@@ -41,9 +41,11 @@ def steady_rate_m_s(thrust_n, mass_kg, tas_m_s, factor, q_pa, wing_area_m2, cd_o
     exactly, so the same numbers as an array of zeros, without its cosines).
     """
     gamma = 0.0
+    mg = np.asarray(mass_kg, dtype=float) * G0  # the same operations as the functions above,
+    qs = np.asarray(q_pa, dtype=float) * wing_area_m2  # each product formed once
     for _ in range(iterations):
-        cl = lift_coefficient(mass_kg, gamma, q_pa, wing_area_m2)
+        cl = mg * np.cos(gamma) / qs
         cd = cd_of_cl(cl)
-        roc = rate_of_climb_m_s(thrust_n, cd * q_pa * wing_area_m2, tas_m_s, mass_kg, factor)
-        gamma = flight_path_angle_rad(roc, tas_m_s)
+        roc = (thrust_n - cd * q_pa * wing_area_m2) * tas_m_s / (mg * factor)
+        gamma = np.arcsin(np.minimum(np.maximum(roc / tas_m_s, -1.0), 1.0))
     return roc, cl, cd

@@ -124,7 +124,8 @@ def flight_state(velocity, thrust, altitude_ft, mass_kg, isa_deviation_k=0.0,
     )
 
 
-def rates(state: FlightState, throttle, polar, wing_area_m2, sign=1.0, poly=None):
+def rates(state: FlightState, throttle, polar, wing_area_m2, sign=1.0, poly=None,
+          iterations=4):
     """Rate of climb (sign +1) or of descent (sign -1) [m/s], C_L, C_D, thrust [N].
 
     ``throttle`` broadcasts against the state: a scalar, (K,) or (P, K). ``poly``
@@ -135,7 +136,7 @@ def rates(state: FlightState, throttle, polar, wing_area_m2, sign=1.0, poly=None
     thrust = np.asarray(throttle, dtype=float) * state.thrust_full_n
     roc, cl, cd = physics.steady_rate_m_s(
         thrust, state.mass_kg, state.tas_m_s, state.factor, state.q_pa, wing_area_m2,
-        lambda c: _horner(poly, c),
+        lambda c: _horner(poly, c), iterations,
     )
     return sign * roc, cl, cd, thrust
 
@@ -339,40 +340,91 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                  else fuel.descent_kg_s(h_m))
     sign = 1.0 if leg.climb else -1.0
 
-    def evaluate(m):
+    def evaluate(m, iterations=4):
         state = replace(const, mass_kg=m)
-        rate, cl, _, thrust = rates(state, beta, models.polar, models.wing_area_m2, sign, poly)
+        rate, cl, _, thrust = rates(state, beta, models.polar, models.wing_area_m2, sign, poly,
+                                    iterations)
         ff = None
         if fuel is not None:
             ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, terms) if leg.climb
                   else np.broadcast_to(terms, rate.shape))
-        return rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff
+        return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff]
 
     start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
-    out = [np.array(x) if x is not None else None for x in evaluate(mass)]
     W = mass.shape[0]
     passes, change = np.zeros(W, dtype=int), np.zeros(W)
     if fuel is not None and fuel_mass:
-        active = np.arange(W)
-        for _ in range(MASS_PASSES):
-            new = start[active, None] - fuel_at_nodes(wts, out[1][active], out[4][active],
-                                                      from_top=not leg.climb)
-            # Past a stall (no time, so no fuel) the masses stay as they were: those
-            # levels are not predicted, and NaN rates would spread through integrate().
-            new = np.where(np.isfinite(new), new, mass[active])
-            change[active] = np.max(np.abs(new - mass[active]), axis=-1, initial=0.0)
-            passes[active] += 1
-            mass[active] = new
-            moved = change[active] >= MASS_TOLERANCE_KG
-            for j, x in enumerate(evaluate(mass[active])):
-                if x is not None:
-                    out[j][active] = x
-            active = active[moved]
-            if not active.size:
-                break
+        out = _mass_loop(evaluate, start, wts, mass, not leg.climb, passes, change)
+    else:
+        out = evaluate(mass)
     rate, rate_p, cl, thrust, ff = out
     return Flight(leg, nodes, wts, segs, replace(const, mass_kg=mass), rate, rate_p, cl, thrust,
                   ff, start, passes, change)
+
+
+COARSE_PASSES, COARSE_ITERATIONS = 2, 2  # the first mass passes: two gamma iterations
+
+
+def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
+    """The fuel model's mass along the path, per weight (row): ``m = m0 - fuel burnt up to
+    each node`` (the node's own burn counted half) to within MASS_TOLERANCE_KG.
+
+    Each pass evaluates the rates and fuel flows at the masses and takes the residual of
+    that equation; a weight whose residual is below the tolerance keeps the state it
+    was evaluated at. The next masses: the residual added (a fixed-point pass) on the
+    first pass, then a Newton step of the equation, which is lower triangular in the
+    nodes, with each node's d(burn)/d(mass) from two passes (secant). The first
+    COARSE_PASSES evaluate two gamma iterations (physics.steady_rate_m_s): they only
+    have to bring the masses near, and the slopes are taken between them.
+    ``mass`` (W, K), ``passes`` and ``change`` (W,) are updated in place.
+    """
+    active = np.arange(mass.shape[0])
+    out = [np.array(x) if x is not None else None for x in evaluate(mass, COARSE_ITERATIONS)]
+    prev = slope = None
+    for k in range(1, MASS_PASSES + COARSE_PASSES + 1):
+        m = mass[active]
+        burn = out[4][active] * _node_dt_s(wts, out[1][active])
+        order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
+        r = order(start[active, None] - (np.cumsum(order(burn), axis=-1) - 0.5 * order(burn)))
+        r = np.where(np.isfinite(r), r - m, 0.0)  # past a stall the masses stay as they were
+        res = np.max(np.abs(r), axis=-1, initial=0.0)
+        fine = k > COARSE_PASSES
+        if fine:
+            change[active] = res
+            passes[active] += 1
+        if prev is not None and k <= COARSE_PASSES:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = (burn - prev[1]) / (m - prev[0])
+            slope = np.where(np.isfinite(slope) & (np.abs(m - prev[0]) > 1e-6), slope, 0.0)
+        step = r
+        if slope is not None:
+            step = order(_newton_step(order(r), order(slope)))
+            step = np.where(np.isfinite(step), step, r)
+        prev = (m, burn)
+        done = (res < MASS_TOLERANCE_KG) & fine
+        if done.all() or k == MASS_PASSES + COARSE_PASSES:
+            break
+        keep = ~done
+        active, prev = active[keep], (prev[0][keep], prev[1][keep])
+        slope = None if slope is None else slope[keep]
+        mass[active] = m[keep] + step[keep]
+        for j, x in enumerate(evaluate(mass[active], 4 if k >= COARSE_PASSES else COARSE_ITERATIONS)):
+            if x is not None:
+                out[j][active] = x
+    return out
+
+
+def _newton_step(r, s):
+    """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis: the
+    linearised mass equation, as a linear recurrence in its running sum
+    (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums."""
+    q = s / (1.0 + 0.5 * s)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
+        p_ex = np.concatenate([np.ones(p.shape[:-1] + (1,)), p[..., :-1]], axis=-1)
+        acc = np.cumsum(q * r / p, axis=-1)
+        run = p_ex * np.concatenate([np.zeros(p.shape[:-1] + (1,)), acc[..., :-1]], axis=-1)
+        return (r - run) / (1.0 + 0.5 * s)
 
 
 def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):
