@@ -386,7 +386,10 @@ def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
         burn = out[4][active] * _node_dt_s(wts, out[1][active])
         order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
         r = order(start[active, None] - (np.cumsum(order(burn), axis=-1) - 0.5 * order(burn)))
-        r = np.where(np.isfinite(r), r - m, 0.0)  # past a stall the masses stay as they were
+        # Past a stall (no time, so no fuel) the masses stay as they were: those levels
+        # are not predicted, and NaN rates would spread through integrate().
+        stalled = ~np.isfinite(r)
+        r = np.where(stalled, 0.0, r - m)
         res = np.max(np.abs(r), axis=-1, initial=0.0)
         fine = k > COARSE_PASSES
         if fine:
@@ -399,7 +402,7 @@ def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
         step = r
         if slope is not None:
             step = order(_newton_step(order(r), order(slope)))
-            step = np.where(np.isfinite(step), step, r)
+            step = np.where(np.isfinite(step) & ~stalled, step, r)
         prev = (m, burn)
         done = (res < MASS_TOLERANCE_KG) & fine
         if done.all() or k == MASS_PASSES + COARSE_PASSES:
@@ -408,7 +411,8 @@ def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
         active, prev = active[keep], (prev[0][keep], prev[1][keep])
         slope = None if slope is None else slope[keep]
         mass[active] = m[keep] + step[keep]
-        for j, x in enumerate(evaluate(mass[active], 4 if k >= COARSE_PASSES else COARSE_ITERATIONS)):
+        iterations = 4 if k >= COARSE_PASSES else COARSE_ITERATIONS
+        for j, x in enumerate(evaluate(mass[active], iterations)):
             if x is not None:
                 out[j][active] = x
     return out
@@ -769,12 +773,9 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
     if model.fuel is not None and model.fuel_mass:
         convergence.update(mass_passes=passes, mass_last_change_kg=mass_change)
     notes = fuel_notes(model.fuel is not None, "fuel_kg" in table, "climb", "fuel_kg")
-    from . import limits
-
-    used = {k: np.concatenate([u[k] for u in used]) for k in used[0]}
     return {"columns": columns, "errors": errors, "failures": failures,
             "convergence": convergence, "notes": notes,
-            "extrapolations": limits.climb_table(model, used),
+            "used": {k: np.concatenate([u[k] for u in used]) for k in used[0]},
             "mass_source": ("fuel model" if model.fuel is not None and model.fuel_mass else
                             "table fuel_kg" if model.fuel_burn and "fuel_kg" in table else
                             "initial weight")}
@@ -909,12 +910,9 @@ def predict_descent(case, model: DescentModel, table, throttle) -> dict:
     mass_conv = ({"mass_passes": int(fl.mass_passes[0]),
                   "mass_last_change_kg": float(fl.mass_change_kg[0])} if fuel_mass else {})
     notes = fuel_notes(model.fuel is not None, has_weights, "descent", "changing weight_kg")
-    from . import limits
-
     return {"columns": columns, "errors": errors, "failures": failures, "notes": notes,
             "convergence": {"step_ft": model.step_ft, "max_change_halving_min": conv,
                             **mass_conv},
-            "extrapolations": limits.descent_table(model, used_states(fl, [(state, cl)]),
-                                                   throttle, table),
+            "used": used_states(fl, [(state, cl)]),
             "mass_source": ("fuel model" if mass_conv else "table weight_kg"
                             if model.mass_profile is not None else "top-of-descent weight")}

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import artefacts as art
 from . import atmosphere as isa
-from . import ga, lineage, physics, predict, store
+from . import ga, limits, lineage, physics, predict, store
 from .columns import missing_column_warnings
 from .config import Case
 from .errors import InputError
@@ -719,7 +719,8 @@ def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None 
     summary = {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
                "errors": result["errors"], "failures": result["failures"],
                "convergence": result["convergence"], "mass_source": result["mass_source"],
-               "notes": result["notes"], "extrapolations": result["extrapolations"],
+               "notes": result["notes"],
+               "extrapolations": limits.climb_table(model, result["used"]),
                "warnings": missing_column_warnings(case, "climb", table, case.data.climb)}
     if write:
         inputs = [case.data.climb, out / "drag.json", out / "thrust.json"]
@@ -750,7 +751,7 @@ def predict_descent(case: Case, out: Path, settings, strict: bool = False, progr
                "throttle": thr_record, "errors": result["errors"],
                "failures": result["failures"], "convergence": result["convergence"],
                "mass_source": result["mass_source"], "notes": result["notes"],
-               "extrapolations": result["extrapolations"],
+               "extrapolations": limits.descent_table(model, result["used"], throttle, table),
                "warnings": bound_warnings(thr_record) + missing_column_warnings(
                    case, "descent", table, case.data.descent)}
     if write:

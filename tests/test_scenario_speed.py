@@ -1,7 +1,7 @@
-"""Scenario prediction's speed-ups change no number: the mass passes' constants computed
-once per scenario (scenarios.path_constants), the fuel design's thrust columns reused
-(models.fuel.ClimbTerms), Horner's rule in place and level flight's cosine skipped give
-the same bits as the path they replaced, which this file keeps as the reference."""
+"""The engine's speed-ups change no number that matters: the vectorised quadrature gives
+the loop's nodes bit for bit (so the paper method's numbers), steady_rate and Horner's rule
+the old bits, the fuel design's reused buffer the old design, and the Newton mass loop
+(predict._mass_loop) the fixed point of the old passes to within its tolerance."""
 
 from __future__ import annotations
 
@@ -11,16 +11,13 @@ import numpy as np
 import pytest
 import yaml
 
-from apm_cli import isa_deviation as dev
 from apm_cli import physics, predict
 from apm_cli import scenarios as sc
 from apm_cli.models import fuel as fuelm
 from apm_cli.schedule import SpeedSchedule
-from apm_cli.units import ft_to_m
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_FILE = ROOT / "datasets" / "b737-400" / "offtable" / "scenarios.yaml"
-
 
 # --- the replaced path, as it was (commit 1148714) ---------------------------------------
 
@@ -60,83 +57,86 @@ def old_climb_fuel_design(thrust_n, mach, altitude_m, roc_m_s, engine_count,
                     axis=-1)
 
 
-def old_path_quantities(models, scen, h_ft, mass, const=None):
-    """Everything recomputed at every call; ``const`` ignored."""
-    state = sc.scenario_state(models, scen, h_ft, mass)
-    sign = 1.0 if scen.phase == "climb" else -1.0
-    beta = 1.0 if scen.phase == "climb" else models.throttle(h_ft)
-    poly = models.polar.cl_polynomial(state.mach, state.altitude_ft)
-    thrust = np.asarray(beta, dtype=float) * state.thrust_full_n
-    roc, cl, cd = old_steady_rate(thrust, state.mass_kg, state.tas_m_s, state.factor,
-                                  state.q_pa, models.wing_area_m2,
-                                  lambda c: old_horner(poly, c))
-    rate = sign * roc
-    ratio = dev.temperature_ratio(ft_to_m(h_ft), scen.isa_deviation_k)
-    return state, rate, rate * ratio, cl, cd, thrust, beta
+def old_quadrature_nodes(h_out_ft, breaks_ft, step_ft):
+    """predict.quadrature_nodes as a loop over the pieces (commit 75bf171)."""
+    h_out = np.asarray(h_out_ft, dtype=float)
+    nodes, weights, segs = [], [], []
+    for i in range(h_out.size - 1):
+        a, b = h_out[i], h_out[i + 1]
+        cuts = [a] + sorted(x for x in set(breaks_ft) if a < x < b) + [b]
+        for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+            n = max(1, int(np.ceil((hi - lo) / step_ft - 1e-9)))
+            edges = np.linspace(lo, hi, n + 1)
+            mid = 0.5 * (edges[:-1] + edges[1:])
+            half = 0.5 * (edges[1:] - edges[:-1])
+            nodes.append((mid[:, None] + half[:, None] * predict._GAUSS_X).ravel())
+            weights.append((half[:, None] * predict._GAUSS_W).ravel())
+            segs.append(np.full(n * predict._GAUSS_X.size, i))
+    return np.concatenate(nodes), np.concatenate(weights), np.concatenate(segs)
 
 
-def old_fuel_flow(models, scen, state, rate, thrust, const=None):
-    if models.fuel is None:
-        return None
-    f = models.fuel
-    h_m = ft_to_m(state.altitude_ft)
-    if scen.phase == "climb":
-        X = old_climb_fuel_design(thrust, state.mach, h_m, rate, f.engine_count,
-                                  f.takeoff_thrust_n)
-        return f.engine_count * (X @ np.asarray(f.climb_coef, dtype=float))
-    return np.broadcast_to(f.descent_kg_s(h_m), rate.shape)
+def fixed_point_loop(evaluate, start, wts, mass, from_top, passes, change):
+    """The old mass loop: plain fixed-point passes, every one at four gamma iterations."""
+    out = [np.array(x) if x is not None else None for x in evaluate(mass)]
+    for _ in range(predict.MASS_PASSES):
+        new = start[:, None] - predict.fuel_at_nodes(wts, out[1], out[4], from_top=from_top)
+        new = np.where(np.isfinite(new), new, mass)
+        step = np.max(np.abs(new - mass), axis=-1, initial=0.0)
+        mass[:] = new
+        out = [np.array(x) if x is not None else None for x in evaluate(mass)]
+        if step.max() < predict.MASS_TOLERANCE_KG:
+            break
+    return out
 
 
 # --- the comparison ----------------------------------------------------------------------
 
 
-def scenarios_and_starts(models, phase):
-    """The bundled off-table scenarios of the phase (with their references) and
-    synthetic ones at ISA -20 and +25 K over the build's weight range."""
-    out = []
-    for s in sc.load_scenarios(SCENARIO_FILE):
-        if s.phase == phase:
-            h_asc = np.sort(np.asarray(s.levels_ft, dtype=float))
-            out.append((s, sc._reference(s, h_asc) if s.reference is not None else None))
-    w_lo, w_hi = models.climb_weights_kg
-    weights = tuple(np.linspace(w_lo, w_hi, 5))
-    levels = (tuple(float(h) for h in range(10000, 36001, 1000)) if phase == "climb" else
-              tuple(float(h) for h in range(35000, 9999, -1000)))
-    cas = 290.0 if phase == "climb" else 270.0
-    for dt_k in (-20.0, 25.0):
-        out.append((sc.Scenario(f"synthetic-{phase}-{dt_k:g}K", phase,
-                                SpeedSchedule(250.0, 10000.0, cas, 0.76), dt_k, levels,
-                                weights, None, Path("test")), None))
-    return out
-
-
-def predictions(models, items):
-    return [sc.predict_scenario(models, s, start) for s, start in items]
+def test_vectorised_quadrature_gives_the_loops_nodes():
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        h = np.unique(np.round(rng.uniform(0, 41000, rng.integers(2, 30)), -2))
+        if h.size < 2:
+            continue
+        breaks = list(rng.uniform(h[0] - 500, h[-1] + 500, 4)) + [float(h[h.size // 2])]
+        step = float(rng.choice([37.0, 50.0, 500.0, 1000.0]))
+        for new, old in zip(predict.quadrature_nodes(h, breaks, step),
+                            old_quadrature_nodes(h, breaks, step), strict=True):
+            np.testing.assert_array_equal(new, old)
 
 
 @pytest.mark.parametrize("phase", ["climb", "descent"])
-def test_scenarios_give_the_bits_of_the_replaced_path(both, phase, monkeypatch):
-    """Every column of every scenario, both methods, bit for bit."""
-    compared = 0
-    for b in both.values():
-        models = sc.ApmModels.from_build(b.case, b.out, phase)
-        if b.case.method == "improved":  # the fuel model's mass passes: the slow part
-            assert models.fuel is not None and models.fuel_mass
-        items = scenarios_and_starts(models, phase)
-        new = predictions(models, items)
-        with monkeypatch.context() as m:
-            m.setattr(sc, "_path_quantities", old_path_quantities)
-            m.setattr(sc, "_fuel_flow", old_fuel_flow)
-            old = predictions(models, items)
-        for (s, _), a, o in zip(items, new, old, strict=True):
-            assert sorted(a["columns"]) == sorted(o["columns"]), s.name
-            for key, value in o["columns"].items():
-                np.testing.assert_array_equal(a["columns"][key], value,
-                                              err_msg=f"{b.case.method} {s.name} {key}")
-                compared += value.size
-            assert a["stops"] == o["stops"]
-            assert a["extrapolations"] == o["extrapolations"]
-    assert compared > 10_000
+def test_newton_mass_loop_reaches_the_fixed_point_of_the_old_passes(improved, phase,
+                                                                     monkeypatch):
+    """The bundled off-table scenarios and synthetic ones at ISA -20 / +25 K: times within
+    1e-9 min, fuel and masses within 1e-5 kg, distance within 1e-7 NM of the plain
+    fixed-point passes."""
+    models = sc.ApmModels.from_build(improved.case, improved.out, phase)
+    assert models.fuel is not None and models.fuel_mass
+    items = []
+    for s in sc.load_scenarios(SCENARIO_FILE):
+        if s.phase == phase:
+            h_asc = np.sort(np.asarray(s.levels_ft, dtype=float))
+            items.append((s, sc._reference(s, h_asc) if s.reference is not None else None))
+    weights = tuple(np.linspace(*models.climb_weights_kg, 5))
+    levels = (tuple(float(h) for h in range(10000, 36001, 1000)) if phase == "climb" else
+              tuple(float(h) for h in range(35000, 9999, -1000)))
+    for dt_k in (-20.0, 25.0):
+        cas = 290.0 if phase == "climb" else 270.0
+        items.append((sc.Scenario(f"synthetic-{phase}-{dt_k:g}K", phase,
+                                  SpeedSchedule(250.0, 10000.0, cas, 0.76), dt_k, levels,
+                                  weights, None, Path("test")), None))
+    new = [sc.predict_scenario(models, s, start) for s, start in items]
+    monkeypatch.setattr(predict, "_mass_loop", fixed_point_loop)
+    old = [sc.predict_scenario(models, s, start) for s, start in items]
+    for (s, _), a, o in zip(items, new, old, strict=True):
+        assert a["stops"] == o["stops"]
+        for key, tol in (("time_pred_min", 1e-9), ("fuel_pred_kg", 1e-5), ("mass_kg", 1e-5),
+                         ("distance_pred_nm", 1e-7)):
+            np.testing.assert_allclose(a["columns"][key], o["columns"][key], rtol=0, atol=tol,
+                                       err_msg=f"{s.name} {key}")
+        assert a["flight"].mass_passes.max() < predict.MASS_PASSES
+        assert a["flight"].mass_change_kg.max() < predict.MASS_TOLERANCE_KG
 
 
 def test_steady_rate_and_horner_give_the_old_bits():

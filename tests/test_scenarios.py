@@ -25,6 +25,7 @@ from apm_cli.models.drag import DragPolar
 from apm_cli.models.thrust import DEFAULT_SCALES, ThrustModel
 from apm_cli.models.thrust_temperature import thrust_temperature_factor
 from apm_cli.schedule import SpeedSchedule
+from apm_cli.units import m_s_to_kt
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIMB = ROOT / "datasets" / "b737-400" / "climb.parquet"
@@ -43,8 +44,8 @@ def write_scenarios(path: Path, items: list[dict]) -> Path:
 
 
 def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, tmp_path):
-    """The table's own schedule, weights and levels as a scenario: the same times as
-    predict-climb/predict-descent (to 1e-6 min), measured from the start level."""
+    """The table's own schedule, weights and levels as a scenario: the same bits as
+    predict-climb/predict-descent (one engine), measured from the start level."""
     b = build("improved", tmp_path_factory)
     f = write_scenarios(tmp_path / "train.yaml", [
         {"name": "train-climb", "phase": "climb", "schedule": TRAIN_CLIMB,
@@ -63,23 +64,29 @@ def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, 
     climb, _ = art.read_parquet(out / "scenarios" / "train-climb.parquet")
     table, _ = art.read_parquet(b.out / "climb_prediction.parquet")
     assert climb["time_pred_min"].size == table["time_pred_min"].size == 297
-    t0 = np.repeat(table["time_min"][table["altitude_ft"] == 10000], 27)
-    np.testing.assert_allclose(climb["time_pred_min"] + t0, table["time_pred_min"], rtol=0,
-                               atol=1e-6)
-    np.testing.assert_array_equal(climb["weight_kg"] + 0, np.repeat(
-        np.unique(table["mass_kg"][table["altitude_ft"] == 10000]), 27))
-    # fuel (issue 14): the same burn since the start level, and the same masses from it
-    f0 = np.repeat(table["fuel_pred_kg"][table["altitude_ft"] == 10000], 27)
-    np.testing.assert_allclose(climb["fuel_pred_kg"] + f0, table["fuel_pred_kg"], rtol=0,
-                               atol=1e-3)
-    np.testing.assert_allclose(climb["mass_kg"], table["mass_kg"], rtol=0, atol=1e-3)
+    top, first = (table["mass_kg"][table["altitude_ft"] == h] for h in (36000, 10000))
+    assert np.all(first - top > 100.0)  # the fuel model's masses: the mass loop is compared
+
+    def start(col):  # the table's value at each weight's start level, per row
+        return np.repeat(table[col][table["altitude_ft"] == 10000], 27)
+
+    eq = np.testing.assert_array_equal
+    eq(start("time_min") + climb["time_pred_min"], table["time_pred_min"])
+    eq(start("fuel_kg") + climb["fuel_pred_kg"], table["fuel_pred_kg"])
+    eq(start("distance_nm") + climb["distance_pred_nm"], table["distance_pred_nm"])
+    eq(climb["weight_kg"], start("mass_kg"))
+    for col in ("mass_kg", "roc_pred_ft_min", "cl", "cd", "thrust_n", "mach", "climb_factor"):
+        eq(climb[col], table[col], err_msg=col)
+    eq(climb["tas_kt"], m_s_to_kt(table["tas_m_s"]))
 
     descent, _ = art.read_parquet(out / "scenarios" / "train-descent.parquet")
     dtab, _ = art.read_parquet(b.out / "descent_prediction.parquet")
-    t = dtab["time_pred_min"][::-1]  # table: time to 1,500 ft, by altitude ascending
-    np.testing.assert_allclose(descent["time_pred_min"], t[0] - t, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(descent["fuel_pred_kg"], dtab["fuel_pred_kg"][::-1], rtol=0,
-                               atol=1e-3)
+    for col in ("fuel_pred_kg", "distance_pred_nm", "rod_pred_ft_min", "cl", "cd", "thrust_n",
+                "throttle"):
+        eq(descent[col], dtab[col][::-1], err_msg=col)  # the table by altitude ascending
+    eq(descent["mass_kg"], dtab["weight_kg"][::-1])
+    t = dtab["time_pred_min"][::-1]  # time to 1,500 ft: from the top, the same to 1e-12
+    np.testing.assert_allclose(descent["time_pred_min"], t[0] - t, rtol=0, atol=1e-12)
 
     summary = json.loads((out / "scenarios" / "summary.json").read_text())
     by = {e["scenario"]: e for e in summary["scenarios"]}
