@@ -44,7 +44,7 @@ import numpy as np
 from . import artefacts as art
 from . import atmosphere as isa
 from . import isa_deviation as dev
-from . import limits, predict, store
+from . import limits, lineage, predict, store
 from .config import load_yaml
 from .errors import ConfigError, InputError
 from .models import physical as phys
@@ -57,7 +57,8 @@ PHASES = ("climb", "descent")
 SCENARIO_KEYS = {"name", "phase", "schedule", "isa_deviation_k", "start", "levels_ft",
                  "reference"}
 SCHEDULE_KEYS = ("low_cas_kt", "transition_altitude_ft", "cas_kt", "mach")
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+NAME_MAX = 120  # characters: <name>.parquet stays far below every file system's limit
 LEVEL_MATCH_FT = 0.5  # a scenario level matches a reference level within this
 
 
@@ -183,8 +184,12 @@ def _one(p: _Problems, base: Path, i: int, raw, names: set) -> Scenario | None:
     for k in ("name", "phase", "schedule", "levels_ft"):
         if k not in raw:
             p.add(who, k, "missing required key")
-    if "name" in raw and not (isinstance(name, str) and _NAME.match(name)):
-        p.add(who, "name", f"must be a file-name-safe word (letters, digits, . _ -), got {name!r}")
+    if "name" in raw and not (isinstance(name, str) and _NAME.fullmatch(name)):
+        p.add(who if isinstance(name, str) and _NAME.fullmatch(who) else f"#{i + 1}", "name",
+              f"must be a file-name-safe word (letters, digits, . _ -), got {name!r}")
+    elif len(name) > NAME_MAX:
+        p.add(f"#{i + 1}", "name", f"at most {NAME_MAX} characters (a file name), got "
+                                   f"{len(name)}: {name[:40]}...")
     elif name in names:
         p.add(who, "name", "used by an earlier scenario; names must be unique")
     phase = raw.get("phase")
@@ -560,11 +565,26 @@ def time_stats(columns: dict) -> dict | None:
     return out
 
 
+# The build artefacts a scenario run flies: recorded in its manifest, so that the report
+# shows only scenario outputs made from the build they sit in.
+BUILD_INPUTS = {"climb": ("thrust.json", "drag.json", "fuel.json", "identification.json"),
+                "descent": ("thrust.json", "drag.json", "fuel.json", "identification.json",
+                            "descent_errors.json")}
+STAGE = "scenarios"
+
+
 def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
         form: str | None = None, write: bool = True) -> dict:
-    """Predict every scenario of ``phase`` in the file; write <out>/scenarios/."""
+    """Predict every scenario of ``phase`` in the file; write <out>/scenarios/.
+
+    The phase's Parquet files and summary.json (both phases' entries) are committed
+    together or not at all, with a manifest (``scenarios/.apm/scenarios.json``) that
+    records the sha256 of the build artefacts flown (:func:`build_hashes`)."""
     started = time.time()
     scenarios = [s for s in load_scenarios(scenario_file) if s.phase == phase]
+    if not scenarios:
+        raise InputError(f"{scenario_file}: no {phase} scenarios (phase: {phase}); nothing "
+                         f"to predict with apm predict-{phase}")
     models = ApmModels.from_build(case, out, phase, form)
     results, warnings = [], []
     folder = Path(out) / "scenarios"
@@ -600,19 +620,68 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     if write:
         prov = art.provenance(case.path, [scenario_file, Path(out) / "drag.json",
                                           Path(out) / "thrust.json"], started)
-        for entry, cols in results:
-            art.write_parquet(folder / entry["file"], cols, {**entry, "provenance": prov})
-        _write_summary(folder / "summary.json", phase, summary, prov)
+        old, build = _other_phase(folder, phase)
+        build[phase] = build_hashes(out, phase)
+        record = {"lineage": lineage.fingerprint(case), "build": build}
+        with art.stage_outputs(folder, STAGE, record):
+            for entry, cols in results:
+                art.write_parquet(folder / entry["file"], cols, {**entry, "provenance": prov})
+            for e in old:  # the other phase's files, unchanged, in the same set
+                art.write_bytes(folder / e["file"], (folder / e["file"]).read_bytes())
+            art.write_json(folder / "summary.json",
+                           {"method": summary["method"],
+                            "scenario_file": summary["scenario_file"],
+                            "scenarios": old + summary["scenarios"], "provenance": prov})
     return summary
 
 
-def _write_summary(path: Path, phase: str, summary: dict, prov: dict) -> None:
-    """summary.json holds both phases: this phase's entries replace its old ones."""
-    old = []
-    if path.exists():
-        try:
-            old = [e for e in art.read_json(path).get("scenarios", []) if e["phase"] != phase]
-        except (InputError, KeyError, TypeError):
-            old = []
-    art.write_json(path, {"method": summary["method"], "scenario_file": summary["scenario_file"],
-                          "scenarios": old + summary["scenarios"], "provenance": prov})
+def build_hashes(out: Path, phase: str) -> dict:
+    """sha256 of the build artefacts a scenario run of ``phase`` flies (those that exist)."""
+    return {n: art.sha256_file(Path(out) / n) for n in BUILD_INPUTS[phase]
+            if (Path(out) / n).is_file()}
+
+
+def _other_phase(folder: Path, phase: str) -> tuple[list[dict], dict]:
+    """The other phase's entries of the committed summary, if it and its files are intact
+    and from this build, and the build hashes recorded for them."""
+    try:
+        saved, build = committed_summary(folder.parent, with_build=True)
+    except (InputError, OSError):
+        return [], {}
+    other = [e for e in saved["scenarios"] if e.get("phase") != phase]
+    return other, {k: v for k, v in build.items() if k != phase and other}
+
+
+def committed_summary(out: Path, with_build: bool = False):
+    """``<out>/scenarios/summary.json`` after checking that it, and each scenario file it
+    lists, is the set the last scenario run committed (its manifest's sha256) from the
+    build artefacts now in ``out``; InputError saying what does not match."""
+    folder = Path(out) / "scenarios"
+    art.recover(folder)
+    path = folder / "summary.json"
+    if not path.is_file():
+        raise InputError(f"{path}: no scenario results")
+    manifest = art.read_manifest(folder, STAGE)
+    if manifest is None:
+        raise InputError(f"{path}: not listed in a scenario manifest ({folder / art.MANIFEST_DIR}"
+                         f"/{STAGE}.json): written by hand, by an older apm, or copied in")
+    files = manifest.get("files")
+    summary = art.read_json(path)
+    names = ["summary.json"] + [e.get("file") for e in summary.get("scenarios", [])
+                                if isinstance(e, dict)]
+    for name in names:
+        if not isinstance(files, dict) or not isinstance(name, str) or name not in files:
+            raise InputError(f"{folder}: {name} is not in the scenario manifest")
+        if art.sha256_file(folder / name) != files[name]:
+            raise InputError(f"{folder / name}: differs from the file the scenario run wrote "
+                             "(edited, or copied from another build)")
+    build = manifest.get("build") if isinstance(manifest.get("build"), dict) else {}
+    for phase in sorted({e.get("phase") for e in summary.get("scenarios", [])}):
+        now, then = build_hashes(out, phase), build.get(phase)
+        stale = (sorted(n for n in set(now) | set(then) if now.get(n) != then.get(n))
+                 if isinstance(then, dict) else ["none recorded"])
+        if stale:
+            raise InputError(f"{folder}: {phase} scenarios made from other build artefacts than "
+                             f"those in {out} ({', '.join(stale)}); rerun apm predict-{phase} "
+                             "--scenario")
+    return (summary, build) if with_build else summary

@@ -34,21 +34,26 @@ class Section:
     figure: bytes | None
 
 
-def _summary(run: Run) -> dict | None:
-    path = run.out / "scenarios" / "summary.json"
-    if not path.is_file():
-        return None
-    try:
-        return art.read_json(path)
-    except ApmError:
-        return None
+def summaries(runs: list[Run]) -> tuple[list[tuple[Run, dict]], list[str]]:
+    """Each run's committed scenario summary (read once, checked against its manifest and
+    the build it sits in: scenarios.committed_summary), and why any was left out."""
+    from ..scenarios import committed_summary
 
-
-def offtable_rows(runs: list[Run]) -> list[dict]:
-    rows = []
+    found, notes = [], []
     for run in runs:
-        s = _summary(run)
-        for e in (s or {}).get("scenarios", []):
+        if not (run.out / "scenarios" / "summary.json").is_file():
+            continue
+        try:
+            found.append((run, committed_summary(run.out)))
+        except ApmError as exc:
+            notes.append(f"{run.label}: scenario results left out: {exc}")
+    return found, notes
+
+
+def offtable_rows(found: list[tuple[Run, dict]]) -> list[dict]:
+    rows = []
+    for run, s in found:
+        for e in s.get("scenarios", []):
             st = e.get("stats")
             if not st:
                 continue
@@ -71,7 +76,7 @@ def _cells(rows):
              _f(r["distance_max_pct"], ".3f")] for r in rows]
 
 
-def _extrapolations(runs: list[Run]) -> list[tuple[str, str, list[dict]]]:
+def _extrapolations(runs: list[Run], found) -> list[tuple[str, str, list[dict]]]:
     """(method, where, records) for the table re-predictions and each scenario."""
     out = []
     for run in runs:
@@ -84,26 +89,27 @@ def _extrapolations(runs: list[Run]) -> list[tuple[str, str, list[dict]]]:
                 except ApmError:
                     recs = []
                 out.append((run.label, where, recs))
-        for e in (_summary(run) or {}).get("scenarios", []):
+    for run, s in found:
+        for e in s.get("scenarios", []):
             out.append((run.label, f"scenario {e['scenario']}", e.get("extrapolations", [])))
     return out
 
 
-def _no_reference(runs):
+def _no_reference(found):
     names = []
-    for run in runs:
-        for e in (_summary(run) or {}).get("scenarios", []):
+    for run, s in found:
+        for e in s.get("scenarios", []):
             if not e.get("stats"):
                 names.append(f"{e['scenario']} ({run.label}, ISA{e['isa_deviation_k']:+g} K)")
     return names
 
 
-def _figure(runs: list[Run]) -> bytes | None:
+def _figure(found) -> bytes | None:
     from .figures import STYLE, _fig, png_bytes
 
     by_name: dict[str, dict] = {}
-    for run in runs:
-        for e in (_summary(run) or {}).get("scenarios", []):
+    for run, s in found:
+        for e in s.get("scenarios", []):
             if e.get("stats"):
                 by_name.setdefault(e["scenario"], {})[run.label] = (run, e)
     if not by_name:
@@ -145,13 +151,14 @@ def _figure(runs: list[Run]) -> bytes | None:
 
 def build(runs: list[Run], report_dir: Path) -> Section:
     """The two sections; offtable.json and the figure when a scenario run exists."""
-    rows = offtable_rows(runs)
-    extra = _extrapolations(runs)
-    if not any(_summary(r) for r in runs):  # no scenario run: the extrapolations only
+    found, left_out = summaries(runs)
+    rows = offtable_rows(found)
+    extra = _extrapolations(runs, found)
+    if not found:  # no scenario run: the extrapolations only
         md, page = _extrapolation_text(extra)
-        return Section(md, page, [], None)
+        return Section("".join(f"\n{n}\n" for n in left_out) + md, page, [], None)
     art.write_json(report_dir / "offtable.json", rows)  # a list of rows (issue 12)
-    png = _figure(runs)
+    png = _figure(found)
     if png is not None:
         art.write_bytes(report_dir / "figures" / FIGURE, png)
     md = ["", "## Off-table", "",
@@ -162,9 +169,10 @@ def build(runs: list[Run], report_dir: Path) -> Section:
           "(predicted - truth) / truth; distance in still air.", ""]
     md += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     md += ["| " + " | ".join(c) + " |" for c in _cells(rows)]
-    nr = _no_reference(runs)
+    nr = _no_reference(found)
     if nr:
         md += ["", "Without a reference (predictions only): " + ", ".join(nr) + "."]
+    md += ["", *left_out] if left_out else []
     if png is not None:
         md += ["", f"Figure: `figures/{FIGURE}` (predicted vs truth time profiles)."]
     emd, ehtml = _extrapolation_text(extra)
@@ -176,6 +184,7 @@ def build(runs: list[Run], report_dir: Path) -> Section:
             "still air.</p>", _table(HEADER, _cells(rows))]
     if nr:
         page.append(f"<p>Without a reference (predictions only): {escape(', '.join(nr))}.</p>")
+    page += [f"<p>{escape(n)}</p>" for n in left_out]
     if png is not None:
         import base64
 
