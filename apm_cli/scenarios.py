@@ -451,15 +451,34 @@ def breaks_ft(models: ApmModels, sc: Scenario) -> list[float]:
 def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None,
                      step_ft: float | None = None) -> dict:
     """Columns (one row per weight and level, flight order), stops and extrapolations."""
+    return predict_scenarios(models, [(sc, start)], step_ft)[0]
+
+
+def predict_scenarios(models: ApmModels, items: list, step_ft: float | None = None
+                      ) -> list[dict]:
+    """:func:`predict_scenario` of (scenario, start) pairs of one phase."""
+    legs, masses, starts = [], [], []
+    for sc, start in items:
+        if start is None:
+            start = Start(np.asarray(sc.weights_kg, dtype=float), None, None, None)
+        m_lv = start.weights_kg
+        if models.uses_fuel_burn and start.mass_levels_kg is not None:
+            m_lv = start.mass_levels_kg  # the reference's fuel burnt, as the table's
+        legs.append(leg(models, sc, step_ft))
+        masses.append(m_lv)
+        starts.append(start)
+    # One leg at a time: each is vectorised over its weights; stacking the legs into one
+    # (rows, nodes) problem measured slower (bench/scenario_results.md: the arrays leave
+    # the cache).
+    flights = [predict.fly(models, lg, m, models.fuel, models.fuel_mass)
+               for lg, m in zip(legs, masses, strict=True)]
+    return [_scenario_columns(models, sc, start, lg, m_lv, fl) for (sc, _), start, lg, m_lv, fl
+            in zip(items, starts, legs, masses, flights, strict=True)]
+
+
+def _scenario_columns(models, sc, start, lg, m_lv, fl) -> dict:
     up = sc.phase == "climb"
-    lg = leg(models, sc, step_ft)
     h_asc = lg.levels_ft
-    if start is None:
-        start = Start(np.asarray(sc.weights_kg, dtype=float), None, None, None)
-    m_lv = start.weights_kg
-    if models.uses_fuel_burn and start.mass_levels_kg is not None:
-        m_lv = start.mass_levels_kg  # the reference's fuel burnt, as the table re-prediction
-    fl = predict.fly(models, lg, m_lv, models.fuel, models.fuel_mass)
     t_asc, f_asc, d_asc = predict.integrals(fl)
 
     def flight_order(x):  # ascending (W, L) -> from the start level
@@ -589,10 +608,9 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     results, warnings = [], []
     folder = Path(out) / "scenarios"
     tables: dict = {}
-    for sc in scenarios:
-        h_asc = np.sort(np.asarray(sc.levels_ft, dtype=float))
-        start = _reference(sc, h_asc, tables) if sc.reference is not None else None
-        res = predict_scenario(models, sc, start)
+    items = [(sc, _reference(sc, np.sort(np.asarray(sc.levels_ft, dtype=float)), tables)
+              if sc.reference is not None else None) for sc in scenarios]
+    for (sc, start), res in zip(items, predict_scenarios(models, items), strict=True):
         for x in res["extrapolations"]:
             warnings.append(f"scenario {sc.name}: outside the fitted range: {limits.describe(x)}")
         entry = {"scenario": sc.name, "phase": sc.phase, "method": case.method,
