@@ -8,8 +8,11 @@ The models are loaded once from a build folder (``--build``, default
 The 100 scenarios span CAS 250..320 kt, Mach 0.70..0.80 and ISA -20..+20 K,
 each with 11 start masses over the climb table's range and 27 levels
 (10,000..36,000 ft). The timed part is the library's
-``scenarios.predict_scenario`` for all of them (integration, states at the
-levels, extrapolation records; no file I/O). Best of ``--repeat``; target under 2 s.
+``scenarios.predict_scenarios`` for all of them (the engine ``predict.fly``: integration
+with the fuel model's mass loop, states at the levels, extrapolation records; no file
+I/O). Best of ``--repeat``, wall clock and CPU time of this process; target 0.5 s
+(issue 22). The integration error is stated by step halving: the same scenarios at
+half the case's ``predict.step_ft``, the largest change of any time, fuel and distance.
 """
 
 from __future__ import annotations
@@ -26,12 +29,13 @@ from _machine import append_section, cpu_model, report_rows
 from predict_bench import on_a_build
 
 from apm_cli import artefacts as art
+from apm_cli import predict
 from apm_cli import scenarios as sc
 from apm_cli.config import load_case
 from apm_cli.schedule import SpeedSchedule
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGET_S = 2.0
+TARGET_S = 0.5
 N_SCENARIOS = 100
 N_WEIGHTS = 11
 
@@ -64,12 +68,18 @@ def main(argv=None) -> int:
 
 def run(case, folder: Path, source: str, args) -> int:
     models = sc.ApmModels.from_build(case, folder, "climb")
-    scenarios = make_scenarios(case)
-    times, stops = [], 0
+    items = [(s, None) for s in make_scenarios(case)]
+    times, cpu = [], []
     for _ in range(args.repeat):
-        start = time.perf_counter()
-        results = [sc.predict_scenario(models, s) for s in scenarios]
+        start, start_cpu = time.perf_counter(), time.process_time()
+        results = sc.predict_scenarios(models, items)
         times.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    half = sc.predict_scenarios(models, items, step_ft=models.step_ft / 2)
+    halving = {k: max(float(np.nanmax(np.abs(a["columns"][k] - b["columns"][k]), initial=0.0))
+                      for a, b in zip(results, half, strict=True))
+               for k in ("time_pred_min", "fuel_pred_kg", "distance_pred_nm")}
+    passes = np.concatenate([r["flight"].mass_passes for r in results])
     stops = sum(len(r["stops"]) for r in results)
     rows_out = sum(r["columns"]["time_pred_min"].size for r in results)
     best, median = min(times), float(np.median(times))
@@ -79,18 +89,25 @@ def run(case, folder: Path, source: str, args) -> int:
         ("scenarios", f"{N_SCENARIOS} x {N_WEIGHTS} weights x 27 levels "
                       f"({rows_out} rows out; {stops} weights stopped below the top)"),
         ("step", f"{models.step_ft:g} ft, 3-point Gauss-Legendre"),
-        ("best of " + str(args.repeat), f"{best:.3f} s"),
-        ("median", f"{median:.3f} s"),
-        ("target", f"< {TARGET_S} s: {'met' if best < TARGET_S else 'NOT met'}"),
+        ("integration error (step halving)",
+         f"time {halving['time_pred_min']:.1e} min, fuel {halving['fuel_pred_kg']:.1e} kg, "
+         f"distance {halving['distance_pred_nm']:.1e} NM (largest change at "
+         f"{models.step_ft / 2:g} ft)"),
+        ("mass passes per weight (full accuracy)",
+         f"{passes.mean():.2f} on average, at most {passes.max()} (after "
+         f"{predict.COARSE_PASSES} cheap ones)"),
+        ("best of " + str(args.repeat), f"{best:.3f} s wall, {min(cpu):.3f} s CPU"),
+        ("median", f"{median:.3f} s wall"),
+        ("target", f"<= {TARGET_S} s: {'met' if best <= TARGET_S else 'NOT met'}"),
         ("load average (1 min) after", f"{os.getloadavg()[0]:.1f}"),
     ]
     text = report_rows(
         f"scenario prediction, method {case.method}, {machine}, {date}",
         f"## scenarios, {date}", case, source, machine, rows)
     append_section(args.out, text, "# Scenario benchmark\n\n`bench/scenario_bench.py`: time of "
-                   "`apm_cli.scenarios.predict_scenario` for 100 climb scenarios x 11 weights, "
+                   "`apm_cli.scenarios.predict_scenarios` for 100 climb scenarios x 11 weights, "
                    "best of N.\n\n")
-    return 0 if best < TARGET_S else 1
+    return 0 if best <= TARGET_S else 1
 
 
 if __name__ == "__main__":
