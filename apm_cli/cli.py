@@ -534,16 +534,21 @@ def _run_scenarios(r: _Run, scenario: Path, phase: str, strict: bool, polar: str
         return
     t = Table(title=f"apm {summary['stage']} --scenario ({summary['method']}): time from the "
               "start level, start level excluded")
-    for col in ("scenario", "dT K", "weights", "N", "MAPE %", "min %", "max %", "dist max %"):
+    for col in ("scenario", "dT K", "kg", "to ft", "min", "fuel kg", "NM", "MAPE %",
+                "max %"):
         t.add_column(col, justify="left" if col == "scenario" else "right", no_wrap=True)
-    for e in summary["scenarios"]:
+    for e in summary["scenarios"]:  # one row per weight: where it got, and its error
         st = e["stats"] or {}
-        t.add_row(e["scenario"], f"{e['isa_deviation_k']:+g}", str(len(e["weights_kg"])),
-                  str(st.get("n", "-")), _fmt(st.get("mape_pct"), ".3f"),
-                  _fmt(st.get("min_pct"), "+.3f"), _fmt(st.get("max_pct"), "+.3f"),
-                  _fmt(st.get("distance_max_pct"), ".3f"))
+        for i, w in enumerate(e["last_level"]):
+            t.add_row(e["scenario"] if i == 0 else "", f"{e['isa_deviation_k']:+g}",
+                      f"{w['weight_kg']:,.0f}", f"{w['altitude_ft']:,.0f}",
+                      f"{w['time_pred_min']:.2f}", _fmt(w.get("fuel_pred_kg"), ",.0f"),
+                      f"{w['distance_pred_nm']:.1f}", _fmt(st.get("mape_pct") if i == 0
+                                                          else None, ".3f"),
+                      _fmt(st.get("max_pct") if i == 0 else None, "+.3f"))
     out_console.print(t)
-    out_console.print(f"wrote {r.out / 'scenarios'}/", highlight=False)
+    out_console.print(f"wrote {r.out / 'scenarios'}/ (<name>.parquet and <name>.csv)",
+                      highlight=False)
 
 
 # The fitted polars fit-drag can write: the case's forms and, with

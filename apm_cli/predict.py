@@ -10,14 +10,18 @@ so no node sits on a jump. Everything that flies a trajectory goes through
 vectorised over the weights): the table re-predictions here, the scenarios
 (:mod:`apm_cli.scenarios`) and their extrapolation records (:mod:`apm_cli.limits`).
 
-Entry point for a recorded flight (``apm validate``)::
+Entry point for a recorded flight (``apm validate``): a speed profile, a leg, the engine::
 
-    speed = predict.SampledSpeed(altitude_ft, cas_kt=cas)      # or mach=..., or both
-    leg = predict.Leg(speed, levels_ft, breaks_ft=speed.breaks_ft, step_ft=50.0,
-                      isa_deviation_k=dT, thrust_factor=thrust_temperature_factor(dT))
-    flight = predict.fly(models, leg, mass_levels_kg)           # (W, L) masses, or (W,)
-    t_min, fuel_kg, dist_nm = predict.integrals(flight, len(levels_ft))
+    speed = predict.SampledSpeed(altitude_ft, cas_kt=cas, mach=mach)  # or tas_kt=, with dT
+    leg = predict.Leg(speed, levels_ft, breaks_ft=speed.breaks_ft, step_ft=case.step_ft,
+                      climb=True, isa_deviation_k=dT, extrapolate=True,
+                      thrust_factor=thrust_temperature_factor(dT, corner_k, lapse_per_k))
+    flight = predict.fly(models, leg, start_kg, fuel_model, fuel_mass=True)  # (W,) masses
+    t_min, fuel_kg, dist_nm = predict.integrals(flight)  # (W, L) at levels_ft (ascending)
+    state, rate_m_s, cl, cd, thrust_n, beta = predict.at_levels(models, leg, mass_kg)
 
+A descent: ``climb=False, throttle=beta_t`` (a callable of altitude [ft]), its start the
+top level. ``speed`` may also be a ``SpeedSchedule`` (CAS/Mach) or a fitted TAS model.
 ``models`` is anything with ``thrust``, ``polar`` and ``wing_area_m2``
 (:class:`ClimbModel`, ``scenarios.ApmModels``).
 """

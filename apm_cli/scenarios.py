@@ -279,6 +279,8 @@ class Start:
     time_ref_min: np.ndarray | None  # (W, L) from the start level, flight order
     distance_ref_nm: np.ndarray | None  # (W, L)
     mass_levels_kg: np.ndarray | None = None  # (W, L) ascending: the reference's mass there
+    reach: np.ndarray | None = None  # (W,) levels each weight's reference has (a ragged
+    # climb table: a heavy weight's rows stop lower; it is predicted to its own top)
 
 
 def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> Start:
@@ -297,21 +299,23 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     table = tables[key]
     groups = ([(float(w), table["weight_kg"] == w) for w in np.unique(table["weight_kg"])]
               if sc.phase == "climb" else [(None, np.ones(table["altitude_ft"].size, bool))])
-    starts, fuel, times, dist, mass = [], [], [], [], []
+    starts, fuel, times, dist, mass, reach = [], [], [], [], [], []
     for w, sel in groups:
         h = table["altitude_ft"][sel]
         idx = np.searchsorted(h, h_asc)
         idx = np.clip(idx, 0, h.size - 1)
-        miss = np.abs(h[idx] - h_asc) > LEVEL_MATCH_FT
-        if miss.any():
+        above = (h_asc > h.max() + LEVEL_MATCH_FT) if sc.phase == "climb" else h_asc < -1
+        miss = (np.abs(h[idx] - h_asc) > LEVEL_MATCH_FT) & ~above
+        reach.append(int((~above).sum()))
+        if miss.any() or reach[-1] < 2:
             bad("levels_ft", f"{h_asc[miss][0]:,.0f} ft is not a level of the reference "
                              f"{sc.reference.name} ({h.min():,.0f}..{h.max():,.0f} ft)")
-        rows = {k: v[sel][idx] for k, v in table.items()}
+        rows = {k: np.where(above, np.nan, v[sel][idx]) for k, v in table.items()}
         if sc.phase == "climb":
             f = rows.get("fuel_kg")
             starts.append(w - (f[0] if f is not None else 0.0))
             fuel.append(None if f is None else f - f[0])
-            mass.append(None if f is None else w - f)
+            mass.append(None if f is None else np.where(above, (w - f)[reach[-1] - 1], w - f))
             times.append(rows["time_min"] - rows["time_min"][0])
             d = rows.get("distance_nm")
             dist.append(None if d is None else d - d[0])
@@ -336,7 +340,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
                                         f"{', '.join(f'{s:,.1f}' for s in starts)})")
             keep.append(int(k[0]))
         given = np.array(sc.weights_kg)
-        fuel, times, dist = ([x[k] for k in keep] for x in (fuel, times, dist))
+        fuel, times, dist, reach = ([x[k] for k in keep] for x in (fuel, times, dist, reach))
         # A start mass of the reference's (exactly): its masses; else the reference's burn.
         mass = [mass[k] if mass[k] is not None and starts[k] == g else
                 None if fuel[i] is None else
@@ -346,7 +350,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     def stack(xs):
         return None if any(x is None for x in xs) else np.array(xs)
 
-    return Start(starts, stack(fuel), stack(times), stack(dist), stack(mass))
+    return Start(starts, stack(fuel), stack(times), stack(dist), stack(mass), np.array(reach))
 
 
 # --- the models -----------------------------------------------------------------------
@@ -489,13 +493,17 @@ def _scenario_columns(models, sc, start, lg, m_lv, fl) -> dict:
     # Stops: the first node (in flight order) where the rate is not positive.
     stops, keep = [], np.ones(t_fl.shape, dtype=bool)
     h_fl = np.asarray(sc.levels_ft, dtype=float)
+    reach = np.full(t_fl.shape[0], h_fl.size) if start.reach is None else start.reach
     for i, w in enumerate(fl.start_kg):
+        keep[i, reach[i]:] = False  # a ragged reference: each weight to its own top
         bad = np.flatnonzero(~(fl.pressure_rate_m_s[i] > 0))
         if not bad.size:
             continue
         k = bad[0] if up else bad[-1]
         seg = int(fl.segs[k])
         last = seg if up else h_asc.size - 1 - (seg + 1)  # last reachable level, flight order
+        if last + 1 >= reach[i]:
+            continue  # past its own top
         keep[i, last + 1:] = False
         what = ("cannot climb past" if up else "no descent at")
         stops.append(f"scenario {sc.name}, {w:,.0f} kg: {what} {fl.nodes[k]:,.0f} ft "
@@ -626,7 +634,8 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
                                      and start.fuel_since_start_kg is not None
                                      else "constant (the start mass)"),
                  "stats": time_stats(res["columns"]), "stops": res["stops"],
-                 "extrapolations": res["extrapolations"], "file": f"{sc.name}.parquet"}
+                 "extrapolations": res["extrapolations"], "file": f"{sc.name}.parquet",
+                 "csv": f"{sc.name}.csv", "last_level": last_level(res["columns"])}
         results.append((entry, res["columns"]))
     if strict and warnings:
         raise InputError(f"--strict: {len(warnings)} extrapolation(s); first: {warnings[0]}")
@@ -644,13 +653,41 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
         with art.stage_outputs(folder, STAGE, record):
             for entry, cols in results:
                 art.write_parquet(folder / entry["file"], cols, {**entry, "provenance": prov})
+                art.write_bytes(folder / entry["csv"], csv_text(cols))
             for e in old:  # the other phase's files, unchanged, in the same set
-                art.write_bytes(folder / e["file"], (folder / e["file"]).read_bytes())
+                for name in (e["file"], e.get("csv")):
+                    if name and (folder / name).is_file():
+                        art.write_bytes(folder / name, (folder / name).read_bytes())
             art.write_json(folder / "summary.json",
                            {"method": summary["method"],
                             "scenario_file": summary["scenario_file"],
                             "scenarios": old + summary["scenarios"], "provenance": prov})
     return summary
+
+
+def last_level(columns: dict) -> list[dict]:
+    """Per weight, the last level reached: time [min], fuel [kg] (with a fuel model)
+    and still-air distance [NM] from the start level."""
+    out = []
+    for w in np.unique(columns["weight_kg"]):
+        sel = np.flatnonzero(columns["weight_kg"] == w)
+        i = sel[-1]  # rows in flight order: the last one reached
+        row = {"weight_kg": float(w), "altitude_ft": float(columns["altitude_ft"][i]),
+               "time_pred_min": float(columns["time_pred_min"][i]),
+               "distance_pred_nm": float(columns["distance_pred_nm"][i])}
+        if "fuel_pred_kg" in columns:
+            row["fuel_pred_kg"] = float(columns["fuel_pred_kg"][i])
+        out.append(row)
+    return out
+
+
+def csv_text(columns: dict) -> bytes:
+    """The scenario's columns as CSV (the Parquet file's columns, full precision)."""
+    names = list(columns)
+    lines = [",".join(names)]
+    for row in zip(*(columns[n] for n in names), strict=True):
+        lines.append(",".join("" if not np.isfinite(v) else repr(float(v)) for v in row))
+    return ("\n".join(lines) + "\n").encode("ascii")
 
 
 def build_hashes(out: Path, phase: str) -> dict:

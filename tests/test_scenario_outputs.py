@@ -137,3 +137,37 @@ def test_scenarios_from_another_build_are_left_out_of_the_report(build, tmp_path
     (out / "scenarios" / "c1.parquet").write_bytes(b"not the file")
     with pytest.raises(ApmError, match="c1.parquet: differs"):
         sc.committed_summary(out)
+
+
+def test_a_ragged_climb_reference_takes_each_weight_to_its_own_top(build, tmp_path):
+    """A manual's climb table whose heavy weights stop lower (issue 23.11): each weight is
+    compared up to its own top, with the numbers of the full table there."""
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    case, out = build
+    full = art.read_table(case.data.climb, "climb")
+    heavy = full["weight_kg"] >= 60000.0
+    cut = ~(heavy & (full["altitude_ft"] > 30000.0))
+    ragged = tmp_path / "ragged.parquet"
+    pq.write_table(pa.table({k: v[cut] for k, v in full.items()}), ragged)
+    shutil.copy(case.data.climb, tmp_path / "full.parquet")
+    items = [{**item(name), "levels_ft": {"from": 10000, "to": 36000, "step": 1000},
+              "reference": str(tmp_path / ref)} for name, ref in
+             (("ragged", "ragged.parquet"), ("full", "full.parquet"))]
+    for i in items:
+        i.pop("start")
+    summary = sc.run(case, out, write(tmp_path / "r.yaml", items), "climb")
+    assert summary["failures"] == []
+    a, _ = art.read_parquet(out / "scenarios" / "ragged.parquet")
+    b, _ = art.read_parquet(out / "scenarios" / "full.parquet")
+    tops = {w: a["altitude_ft"][a["weight_kg"] == w].max() for w in np.unique(a["weight_kg"])}
+    assert sorted(set(tops.values())) == [30000.0, 36000.0]
+    assert sum(t == 30000.0 for t in tops.values()) == int(np.unique(full["weight_kg"][heavy]).size)
+    mine = np.isin(b["altitude_ft"], a["altitude_ft"]) & (
+        (b["altitude_ft"] <= 30000.0) | np.isin(b["weight_kg"], [w for w, t in tops.items()
+                                                                 if t == 36000.0]))
+    assert mine.sum() == a["altitude_ft"].size
+    for col in ("time_pred_min", "time_min", "error_pct"):
+        np.testing.assert_allclose(a[col], b[col][mine], rtol=1e-12, atol=1e-12, err_msg=col)

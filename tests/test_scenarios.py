@@ -305,3 +305,34 @@ def test_case_thrust_temperature_parameters_are_validated(tmp_path):
     p.write_text(yaml.safe_dump(raw))
     e = load_case(p).engines
     assert (e.temperature_corner_k, e.temperature_lapse_per_k) == (12.0, 0.01)
+
+
+def test_a_sampled_speed_profile_flies_like_its_schedule():
+    """The engine's recorded-profile input (predict.SampledSpeed, for apm validate): the
+    training schedule sampled every 500 ft as CAS and Mach flies the schedule's climb
+    (times within 1e-3 min over 10,000..36,000 ft, measured 1.2e-4: the Mach is linear
+    between the samples of a constant CAS; its Mach exactly above the crossover)."""
+    from apm_cli import predict
+
+    schedule = SpeedSchedule(250.0, 10000.0, 280.0, 0.74)
+    h = np.arange(10000.0, 36001.0, 500.0)
+    h_m = h * 0.3048
+    cas = np.where(schedule.on_mach(h_m), 400.0, 280.0)  # CAS where the Mach does not bind
+    speed = predict.SampledSpeed(tuple(h), cas_kt=tuple(cas),
+                                 mach=tuple(np.where(schedule.on_mach(h_m), 0.74, 0.95)))
+    above = h_m > schedule.crossover_altitude_m + 200.0
+    np.testing.assert_allclose(speed.mach_number(h_m[above]), 0.74, rtol=0, atol=1e-15)
+    models = synthetic_models(0.0)
+    levels = np.arange(10000.0, 36001.0, 2000.0)
+    crossover = float(schedule.crossover_altitude_m / 0.3048)
+    times = []
+    for sp, breaks in ((schedule, (crossover,)), (speed, speed.breaks_ft)):
+        leg = predict.Leg(sp, levels, breaks_ft=(*breaks, 36089.24), step_ft=50.0,
+                          extrapolate=True)
+        t, fuel, dist = predict.integrals(predict.fly(models, leg, np.array([52000.0])))
+        assert fuel is None and np.all(np.diff(dist[0]) > 0)
+        times.append(t[0])
+    assert times[0][-1] > 8.0  # a real climb
+    np.testing.assert_allclose(times[1], times[0], rtol=0, atol=1e-3)
+    with pytest.raises(InputError, match="ascending"):
+        predict.SampledSpeed((1000.0, 1000.0), mach=(0.5, 0.5))
