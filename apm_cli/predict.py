@@ -444,10 +444,9 @@ def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):
     one_hot = (flight.segs[:, None] == np.arange(n - 1)[None, :]).astype(float)
     t, f, d = [], [], []
     for i in range(flight.rate_m_s.shape[0]):
-        st = replace(flight.state, mass_kg=None)
         t.append(integrate(flight.pressure_rate_m_s[i], flight.weights, flight.segs, n, t0_min,
                            one_hot))
-        fd = fuel_and_distance(st, flight.rate_m_s[i], flight.weights, flight.segs, n,
+        fd = fuel_and_distance(flight.state, flight.rate_m_s[i], flight.weights, flight.segs, n,
                                None if flight.fuel_flow_kg_s is None else
                                flight.fuel_flow_kg_s[i], fuel0_kg, distance0_nm,
                                from_top=not flight.leg.climb,
@@ -551,13 +550,19 @@ def fuel_mass_from_model(case) -> bool:
 
 
 @dataclass
-class ClimbModel:
+class PhaseModel:
+    """The fitted models one phase's table re-prediction flies."""
+
     thrust: object
     polar: object
     velocity: object
     altitude: object
     crossover_ft: float
     wing_area_m2: float
+
+
+@dataclass
+class ClimbModel(PhaseModel):
     fuel_burn: bool
     step_ft: float
     fuel: object | None = None  # a FuelModel: fuel burnt as an output
@@ -599,16 +604,6 @@ def table_leg(model, h_ft, step_ft, climb=True, throttle=None) -> Leg:
                climb, throttle)
 
 
-def _climb_flight(model: ClimbModel, groups, step_ft):
-    """The engine over weights that share their levels: ``groups`` of (rows, ...)."""
-    h = groups[0]["altitude_ft"]
-    leg = table_leg(model, h, step_ft)
-    fl = fly(model, leg, np.stack([_mass_levels(model, r) for r in groups]), model.fuel,
-             model.fuel is not None and model.fuel_mass)
-    t0 = np.array([[r["time_min"][0]] for r in groups])
-    return leg, fl, t0
-
-
 def climb_fuel_flow_kg_s(fuel, state: FlightState, rate_m_s, thrust_n):
     """The fuel model's climb fuel flow [kg/s] at the states, or None."""
     if fuel is None:
@@ -624,7 +619,9 @@ def climb_paths(model: ClimbModel, rows_list, step_ft) -> list[dict]:
     (the table's weight less its ``fuel_kg`` there, if any) less the predicted fuel
     burn; otherwise the table's or the initial weight (:func:`_mass_levels`).
     """
-    leg, fl, _ = _climb_flight(model, rows_list, step_ft)
+    leg = table_leg(model, rows_list[0]["altitude_ft"], step_ft)
+    fl = fly(model, leg, np.stack([_mass_levels(model, r) for r in rows_list]), model.fuel,
+             model.fuel is not None and model.fuel_mass)
     t, fuel, dist = integrals(fl)
     out = []
     for i, (rows, k) in enumerate(zip(rows_list, first_stop(fl), strict=True)):
@@ -647,12 +644,6 @@ def climb_paths(model: ClimbModel, rows_list, step_ft) -> list[dict]:
 def climb_path(model: ClimbModel, rows, step_ft) -> dict:
     """One weight's climb (:func:`climb_paths`)."""
     return climb_paths(model, [rows], step_ft)[0]
-
-
-def climb_one_weight(model: ClimbModel, rows, step_ft):
-    """Predicted times at the rows' altitudes, and where it stopped."""
-    p = climb_path(model, rows, step_ft)
-    return p["time_min"], p["stop"]
 
 
 def used_states(flight: Flight, level_states) -> dict:
@@ -786,13 +777,7 @@ def predict_climb(case, model: ClimbModel, table) -> dict:
 
 
 @dataclass
-class DescentModel:
-    thrust: object
-    polar: object
-    velocity: object
-    altitude: object
-    crossover_ft: float
-    wing_area_m2: float
+class DescentModel(PhaseModel):
     weight_kg: float
     step_ft: float
     mass_profile: tuple | None = None
