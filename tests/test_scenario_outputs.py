@@ -56,7 +56,8 @@ def test_the_committed_set_lists_both_phases(build):
     assert [(e["scenario"], e["phase"]) for e in summary["scenarios"]] == [
         ("c1", "climb"), ("c2", "climb"), ("d1", "descent")]
     manifest = art.read_manifest(out / "scenarios", sc.STAGE)
-    assert set(manifest["files"]) == {"summary.json", "c1.parquet", "c2.parquet", "d1.parquet"}
+    assert set(manifest["files"]) == {"summary.json", *(f"{n}.{x}" for n in ("c1", "c2", "d1")
+                                                         for x in ("parquet", "csv"))}
     assert set(manifest["build"]) == {"climb", "descent"}
 
 
@@ -115,7 +116,7 @@ def test_a_rerun_of_one_phase_replaces_its_files_and_keeps_the_others(build, tmp
     d1 = (out / "scenarios" / "d1.parquet").read_bytes()
     sc.run(case, out, write(tmp_path / "c3.yaml", [item("c3")]), "climb")
     names = sorted(p.name for p in (out / "scenarios").iterdir() if p.is_file())
-    assert names == ["c3.parquet", "d1.parquet", "summary.json"]
+    assert names == ["c3.csv", "c3.parquet", "d1.csv", "d1.parquet", "summary.json"]
     assert (out / "scenarios" / "d1.parquet").read_bytes() == d1
     assert [e["scenario"] for e in sc.committed_summary(out)["scenarios"]] == ["d1", "c3"]
 
@@ -171,3 +172,20 @@ def test_a_ragged_climb_reference_takes_each_weight_to_its_own_top(build, tmp_pa
     assert mine.sum() == a["altitude_ft"].size
     for col in ("time_pred_min", "time_min", "error_pct"):
         np.testing.assert_allclose(a[col], b[col][mine], rtol=1e-12, atol=1e-12, err_msg=col)
+
+
+def test_the_csv_holds_the_parquet_columns_and_the_summary_the_last_levels(build):
+    import numpy as np
+
+    case, out = build
+    cols, _ = art.read_parquet(out / "scenarios" / "c1.parquet")
+    lines = (out / "scenarios" / "c1.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(cols)
+    data = np.array([[float(x) if x else np.nan for x in ln.split(",")] for ln in lines[1:]])
+    for j, name in enumerate(cols):
+        np.testing.assert_array_equal(data[:, j], cols[name], err_msg=name)
+    (entry,) = [e for e in sc.committed_summary(out)["scenarios"] if e["scenario"] == "c1"]
+    (last,) = entry["last_level"]
+    assert last["altitude_ft"] == 30000.0
+    assert last["time_pred_min"] == cols["time_pred_min"][-1]
+    assert last["fuel_pred_kg"] == cols["fuel_pred_kg"][-1] > 0
