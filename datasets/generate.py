@@ -934,31 +934,26 @@ def second_climb(case: str, out: Path) -> tuple[Path, dict]:
     sp = CASES[case]._replace(climb_cas_low_kt=low, climb_cas_kt=cas, climb_mach=mach,
                               climb_weights_kg=np.array(weights))
     name = f"climb-{_kcas_mach_key(cas, mach)}"
-    _offtable_climb(OpenAP(sp), sp, out, name, lambda *a, **k: None)
+    _offtable(OpenAP(sp), sp, out, name, lambda *a, **k: None)
     return out / f"{name}.parquet", _schedule_entry(low, cas, mach, sp.accel_alt_ft)
 
 
-def _offtable_climb(oa, sp: Spec, base: Path, name: str, say) -> tuple[dict, float]:
-    rows, _, _ = climb(oa, sp, STEP_FT, STEP_ACCEL_M_S)
-    rows2, _, _ = climb(oa, sp, STEP_FT / 2, STEP_ACCEL_M_S / 2)
-    tab, _ = climb_tables(rows, sp.climb_weights_kg)
-    tab2, _ = climb_tables(rows2, sp.climb_weights_kg)
-    change = float(np.max(np.abs(np.subtract(tab["time_min"], tab2["time_min"]))))
+def _offtable(oa, sp: Spec, base: Path, name: str, say, phase: str = "climb"
+              ) -> tuple[dict, float]:
+    """One held-out table, integrated at the generator's steps and at half of them (the
+    largest time change is its convergence)."""
+    tabs = []
+    for k in (1, 2):  # descent's default accel step is the same STEP_ACCEL_M_S
+        if phase == "climb":
+            rows, _, _ = climb(oa, sp, STEP_FT / k, STEP_ACCEL_M_S / k)
+            tabs.append(climb_tables(rows, sp.climb_weights_kg)[0])
+        else:
+            rows, _, _ = descent(oa, sp, STEP_FT / k, STEP_ACCEL_M_S / k)
+            tabs.append(descent_tables(rows)[0])
+    tab = tabs[0]
+    change = float(np.max(np.abs(np.subtract(tab["time_min"], tabs[1]["time_min"]))))
     if change > 0.01:
-        raise RuntimeError(f"{sp.folder} {name}: climb not converged ({change:.2e} min)")
-    write_parquet(base / f"{name}.parquet", tab)
-    say(f"{sp.folder}/offtable/{name}.parquet: {len(tab['time_min'])} rows")
-    return tab, change
-
-
-def _offtable_descent(oa, sp: Spec, base: Path, name: str, say) -> tuple[dict, float]:
-    rows, _, _ = descent(oa, sp, STEP_FT)
-    rows2, _, _ = descent(oa, sp, STEP_FT / 2, STEP_ACCEL_M_S / 2)
-    tab, _ = descent_tables(rows)
-    tab2, _ = descent_tables(rows2)
-    change = float(np.max(np.abs(np.subtract(tab["time_min"], tab2["time_min"]))))
-    if change > 0.01:
-        raise RuntimeError(f"{sp.folder} {name}: descent not converged ({change:.2e} min)")
+        raise RuntimeError(f"{sp.folder} {name}: {phase} not converged ({change:.2e} min)")
     write_parquet(base / f"{name}.parquet", tab)
     say(f"{sp.folder}/offtable/{name}.parquet: {len(tab['time_min'])} rows")
     return tab, change
@@ -1031,8 +1026,7 @@ def generate_offtable(sp: Spec, out: Path, say) -> dict:
     base = out / sp.folder / "offtable"
     changes = {}
     for phase, name, s in _offtable_jobs(sp):
-        run = _offtable_climb if phase == "climb" else _offtable_descent
-        _, changes[name] = run(oa, s, base, name, say)
+        _, changes[name] = _offtable(oa, s, base, name, say, phase)
     write_offtable_scenarios(sp, out)
     write_yaml(base / "checks.yaml",
                {"max_time_change_halving_min": {k: _f(v, 12) for k, v in changes.items()}},

@@ -87,7 +87,7 @@ def test_generator_reproduces_one_offtable_table_and_the_scenario_file(tmp_path)
     gen = _generator()
     sp = gen.CASES["b737-400"]
     phase, name, spec = next(j for j in gen._offtable_jobs(sp) if j[1] == "climb-35000kg")
-    gen._offtable_climb(gen.OpenAP(sp), spec, tmp_path, name, lambda *a: None)
+    gen._offtable(gen.OpenAP(sp), spec, tmp_path, name, lambda *a: None)
     folder = DATASETS / "b737-400" / "offtable"
     _same_parquet(tmp_path / f"{name}.parquet", folder / f"{name}.parquet")
     for case in gen.OFFTABLE:
