@@ -17,18 +17,22 @@ own ISA deviation, from its start level, and compared with a reference table
 Paths are relative to the scenario file. Without ``start.weights_kg`` the
 start masses come from the reference's start level (its weight less the fuel
 burnt to that level where it has ``fuel_kg``; a descent table's ``weight_kg``
-at its top level). A descent starts at its top level and runs down.
+at its top level). A descent starts at its top level and runs down. A climb
+reference may be ragged (a heavy weight's rows stop lower): each weight is
+predicted and compared up to its own top.
 
 Both methods fly the scenario's schedule exactly (the paper's TAS model,
 Eq. 16/19, is a fit of the table's one schedule and says nothing about
-another). The mass along the path: with ``fuel_burn`` (``improved``) and a
-reference that tabulates it, the reference's fuel burnt since the start level
-(as the table re-prediction uses the table's); otherwise the start mass. The
-integration is predict's: time as a Gauss-Legendre quadrature over pressure
-altitude, cut at every level, the crossover, the transition altitude, the
-tropopause and the thrust rating breaks; at ISA + dT (:mod:`apm_cli.isa_deviation`)
-the pressure-altitude rate is dh/dt T_ISA/T. Distance: still air,
-dx = V cos(gamma) dt.
+another). The mass along the path: with the fuel model (``improved``) the start
+mass less its burn; with ``fuel_burn`` and a reference that tabulates it, the
+reference's masses otherwise (as the table re-prediction uses the table's); else
+the start mass. The integration is the table re-prediction's engine,
+:func:`apm_cli.predict.fly` (a scenario that restates a table condition gives the
+table's bits): time as a Gauss-Legendre quadrature over pressure altitude, cut at
+every level, the crossover, the transition altitude, the tropopause and the thrust
+rating breaks; at ISA + dT (:mod:`apm_cli.isa_deviation`) the pressure-altitude rate
+is dh/dt T_ISA/T. Distance: still air, dx = V cos(gamma) dt. Outputs: one
+committed set under ``<out>/scenarios/`` (:func:`run`).
 """
 
 from __future__ import annotations
