@@ -17,18 +17,22 @@ own ISA deviation, from its start level, and compared with a reference table
 Paths are relative to the scenario file. Without ``start.weights_kg`` the
 start masses come from the reference's start level (its weight less the fuel
 burnt to that level where it has ``fuel_kg``; a descent table's ``weight_kg``
-at its top level). A descent starts at its top level and runs down.
+at its top level). A descent starts at its top level and runs down. A climb
+reference may be ragged (a heavy weight's rows stop lower): each weight is
+predicted and compared up to its own top.
 
 Both methods fly the scenario's schedule exactly (the paper's TAS model,
 Eq. 16/19, is a fit of the table's one schedule and says nothing about
-another). The mass along the path: with ``fuel_burn`` (``improved``) and a
-reference that tabulates it, the reference's fuel burnt since the start level
-(as the table re-prediction uses the table's); otherwise the start mass. The
-integration is predict's: time as a Gauss-Legendre quadrature over pressure
-altitude, cut at every level, the crossover, the transition altitude, the
-tropopause and the thrust rating breaks; at ISA + dT (:mod:`apm_cli.isa_deviation`)
-the pressure-altitude rate is dh/dt T_ISA/T. Distance: still air,
-dx = V cos(gamma) dt.
+another). The mass along the path: with the fuel model (``improved``) the start
+mass less its burn; with ``fuel_burn`` and a reference that tabulates it, the
+reference's masses otherwise (as the table re-prediction uses the table's); else
+the start mass. The integration is the table re-prediction's engine,
+:func:`apm_cli.predict.fly` (a scenario that restates a table condition gives the
+table's bits): time as a Gauss-Legendre quadrature over pressure altitude, cut at
+every level, the crossover, the transition altitude, the tropopause and the thrust
+rating breaks; at ISA + dT (:mod:`apm_cli.isa_deviation`) the pressure-altitude rate
+is dh/dt T_ISA/T. Distance: still air, dx = V cos(gamma) dt. Outputs: one
+committed set under ``<out>/scenarios/`` (:func:`run`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,20 +48,21 @@ import numpy as np
 from . import artefacts as art
 from . import atmosphere as isa
 from . import isa_deviation as dev
-from . import limits, plausibility, predict, store
+from . import limits, lineage, plausibility, predict, store
 from .config import load_yaml
 from .errors import ConfigError, InputError
 from .models import physical as phys
 from .models import throttle as throttlem
 from .models.thrust_temperature import thrust_temperature_factor
 from .schedule import SpeedSchedule
-from .units import FT_M, ft_to_m, kt_to_m_s, m_s_to_ft_min, m_s_to_kt, m_to_ft
+from .units import ft_to_m, kt_to_m_s, m_s_to_ft_min, m_s_to_kt, m_to_ft
 
 PHASES = ("climb", "descent")
 SCENARIO_KEYS = {"name", "phase", "schedule", "isa_deviation_k", "start", "levels_ft",
                  "reference"}
 SCHEDULE_KEYS = ("low_cas_kt", "transition_altitude_ft", "cas_kt", "mach")
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")  # a file name: fullmatch, <= 64
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+NAME_MAX = 64  # characters: <name>.parquet stays far below every file system's limit
 LEVEL_MATCH_FT = 0.5  # a scenario level matches a reference level within this
 
 
@@ -184,8 +189,12 @@ def _one(p: _Problems, base: Path, i: int, raw, names: set) -> Scenario | None:
         if k not in raw:
             p.add(who, k, "missing required key")
     if "name" in raw and not (isinstance(name, str) and _NAME.fullmatch(name)):
-        p.add(who, "name", f"must be a file-name-safe word (letters, digits, . _ -) of at most "
-                           f"64 characters, got {str(name)[:80]!r}")
+        p.add(who if isinstance(name, str) and _NAME.fullmatch(who) else f"#{i + 1}", "name",
+              f"must be a file-name-safe word (letters, digits, . _ -), got {name!r}")
+    elif len(name) > NAME_MAX:
+        p.add(f"#{i + 1}", "name", f"must be a file-name-safe word of at most {NAME_MAX} "
+                                   f"characters (a file name), got "
+                                   f"{len(name)}: {name[:40]}...")
     elif name in names:
         p.add(who, "name", "used by an earlier scenario; names must be unique")
     phase = raw.get("phase")
@@ -274,6 +283,9 @@ class Start:
     fuel_since_start_kg: np.ndarray | None  # (W, L) at the levels, flight order
     time_ref_min: np.ndarray | None  # (W, L) from the start level, flight order
     distance_ref_nm: np.ndarray | None  # (W, L)
+    mass_levels_kg: np.ndarray | None = None  # (W, L) ascending: the reference's mass there
+    reach: np.ndarray | None = None  # (W,) levels each weight's reference has (a ragged
+    # climb table: a heavy weight's rows stop lower; it is predicted to its own top)
 
 
 def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> Start:
@@ -292,20 +304,23 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     table = tables[key]
     groups = ([(float(w), table["weight_kg"] == w) for w in np.unique(table["weight_kg"])]
               if sc.phase == "climb" else [(None, np.ones(table["altitude_ft"].size, bool))])
-    starts, fuel, times, dist = [], [], [], []
+    starts, fuel, times, dist, mass, reach = [], [], [], [], [], []
     for w, sel in groups:
         h = table["altitude_ft"][sel]
         idx = np.searchsorted(h, h_asc)
         idx = np.clip(idx, 0, h.size - 1)
-        miss = np.abs(h[idx] - h_asc) > LEVEL_MATCH_FT
-        if miss.any():
+        above = (h_asc > h.max() + LEVEL_MATCH_FT) if sc.phase == "climb" else h_asc < -1
+        miss = (np.abs(h[idx] - h_asc) > LEVEL_MATCH_FT) & ~above
+        reach.append(int((~above).sum()))
+        if miss.any() or reach[-1] < 2:
             bad("levels_ft", f"{h_asc[miss][0]:,.0f} ft is not a level of the reference "
                              f"{sc.reference.name} ({h.min():,.0f}..{h.max():,.0f} ft)")
-        rows = {k: v[sel][idx] for k, v in table.items()}
+        rows = {k: np.where(above, np.nan, v[sel][idx]) for k, v in table.items()}
         if sc.phase == "climb":
             f = rows.get("fuel_kg")
             starts.append(w - (f[0] if f is not None else 0.0))
             fuel.append(None if f is None else f - f[0])
+            mass.append(None if f is None else np.where(above, (w - f)[reach[-1] - 1], w - f))
             times.append(rows["time_min"] - rows["time_min"][0])
             d = rows.get("distance_nm")
             dist.append(None if d is None else d - d[0])
@@ -316,6 +331,7 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
             starts.append(m[-1] if m is not None else np.nan)
             # Flight order (from the top): fuel burnt since the top, time from the top.
             fuel.append(None if m is None else (m[-1] - m)[::-1])
+            mass.append(m)
             times.append((rows["time_min"][-1] - rows["time_min"])[::-1])
             dist.append(None)
     starts = np.array(starts)
@@ -328,12 +344,18 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
                                         f"(its masses at {h_asc[0]:,.0f} ft: "
                                         f"{', '.join(f'{s:,.1f}' for s in starts)})")
             keep.append(int(k[0]))
-        starts = np.array(sc.weights_kg)
-        fuel, times, dist = ([x[k] for k in keep] for x in (fuel, times, dist))
+        given = np.array(sc.weights_kg)
+        fuel, times, dist, reach = ([x[k] for k in keep] for x in (fuel, times, dist, reach))
+        # A start mass of the reference's (exactly): its masses; else the reference's burn.
+        mass = [mass[k] if mass[k] is not None and starts[k] == g else
+                None if fuel[i] is None else
+                g - (fuel[i] if sc.phase == "climb" else fuel[i][::-1])
+                for i, (k, g) in enumerate(zip(keep, given, strict=True))]
+        starts = given
     def stack(xs):
         return None if any(x is None for x in xs) else np.array(xs)
 
-    return Start(starts, stack(fuel), stack(times), stack(dist))
+    return Start(starts, stack(fuel), stack(times), stack(dist), stack(mass), np.array(reach))
 
 
 # --- the models -----------------------------------------------------------------------
@@ -409,20 +431,14 @@ def _fuel_for(fuel, phase: str):
     return fuel
 
 
-def scenario_state(models: ApmModels, sc: Scenario, altitude_ft, mass_kg) -> predict.FlightState:
-    """predict's FlightState at ISA + dT along the scenario's schedule."""
-    h_ft = np.asarray(altitude_ft, dtype=float)
-    h = ft_to_m(h_ft)
-    dt = sc.isa_deviation_k
-    mach = dev.schedule_mach(sc.schedule, h)
-    tas = mach * dev.speed_of_sound_m_s(h, dt)
-    factor = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(sc.schedule, h, dt, mach), h,
-                                     dt)
-    full = models.thrust.thrust_n(mach, h, 1.0, allow_extrapolation=True)
-    full = full * thrust_temperature_factor(dt, models.corner_k, models.lapse_per_k)
-    return predict.FlightState(
-        altitude_ft=h_ft, mass_kg=np.asarray(mass_kg, dtype=float), tas_m_s=tas, mach=mach,
-        factor=factor, q_pa=isa.dynamic_pressure_pa(mach, h), thrust_full_n=full)
+def leg(models: ApmModels, sc: Scenario, step_ft: float | None = None) -> predict.Leg:
+    """The scenario as the engine's leg: its schedule at its ISA deviation, ascending."""
+    return predict.Leg(
+        sc.schedule, np.sort(np.asarray(sc.levels_ft, dtype=float)), tuple(breaks_ft(models, sc)),
+        models.step_ft if step_ft is None else step_ft, sc.phase == "climb", models.throttle,
+        sc.isa_deviation_k,
+        thrust_temperature_factor(sc.isa_deviation_k, models.corner_k, models.lapse_per_k),
+        extrapolate=True)
 
 
 def breaks_ft(models: ApmModels, sc: Scenario) -> list[float]:
@@ -441,178 +457,85 @@ def breaks_ft(models: ApmModels, sc: Scenario) -> list[float]:
     return sorted(cuts)
 
 
-def quadrature_nodes(h_out_ft, breaks, step_ft):
-    """predict.quadrature_nodes, vectorised over the sub-intervals (the same nodes up to
-    rounding): 3-point Gauss-Legendre on pieces of at most ``step_ft`` between every
-    output level and break."""
-    h_out = np.asarray(h_out_ft, dtype=float)
-    inner = [b for b in breaks if h_out[0] < b < h_out[-1] and not np.any(h_out == b)]
-    cuts = np.union1d(h_out, inner)
-    lo, hi = cuts[:-1], cuts[1:]
-    n = np.maximum(1, np.ceil((hi - lo) / step_ft - 1e-9)).astype(int)
-    piece = np.repeat(np.arange(lo.size), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    k = np.arange(piece.size) - first  # index of the sub-interval within its piece
-    width = (hi - lo)[piece] / n[piece]
-    a = lo[piece] + k * width
-    mid, half = a + 0.5 * width, 0.5 * width
-    gx, gw = predict._GAUSS_X, predict._GAUSS_W
-    nodes = (mid[:, None] + half[:, None] * gx).ravel()
-    weights = (half[:, None] * gw).ravel()
-    seg = np.searchsorted(h_out, lo, side="right")[piece] - 1
-    return nodes, weights, np.repeat(seg, gx.size)
-
-
-def _cumulate(per_ft, weights_ft, segs, n_out):
-    """Running integral over the output levels of node values (..., K) per ft."""
-    one_hot = segs[:, None] == np.arange(n_out - 1)[None, :]
-    per_seg = (per_ft * weights_ft) @ one_hot
-    zero = np.zeros(per_seg.shape[:-1] + (1,))
-    return np.concatenate([zero, np.cumsum(per_seg, axis=-1)], axis=-1)
-
-
-def _mass(start_kg, fuel, h_asc, x_ft):
-    """Mass (W, len(x)) along the path: start mass less the fuel burnt since the start."""
-    start = np.asarray(start_kg, dtype=float)[:, None]
-    if fuel is None:
-        return np.broadcast_to(start, (start.shape[0], np.size(x_ft))).copy()
-    return start - np.stack([np.interp(x_ft, h_asc, f) for f in fuel])
-
-
-def _throttle(models, sc, h_ft):
-    return 1.0 if sc.phase == "climb" else models.throttle(h_ft)
-
-
-@dataclass(frozen=True)
-class PathConstants:
-    """What along a scenario does not depend on the mass, at altitudes ``h_ft`` (K,):
-    the state but its mass, the polar's quartics in C_L, the throttle, T_ISA / T and
-    the fuel model's thrust terms. The mass passes evaluate it once, not per pass."""
-
-    state: predict.FlightState  # mass_kg unset (NaN): each pass sets its own
-    poly: object
-    beta: object
-    ratio: np.ndarray
-    fuel_terms: object  # climb: FuelModel.climb_terms; descent: the idle flow (K,)
-
-
-def path_constants(models: ApmModels, sc: Scenario, h_ft) -> PathConstants:
-    state = scenario_state(models, sc, h_ft, np.nan)
-    beta = _throttle(models, sc, state.altitude_ft)
-    h_m = ft_to_m(state.altitude_ft)
-    fuel_terms = None
-    if models.fuel is not None:
-        fuel_terms = (models.fuel.climb_terms(beta * state.thrust_full_n, state.mach, h_m)
-                      if sc.phase == "climb" else models.fuel.descent_kg_s(h_m))
-    poly = models.polar.cl_polynomial(state.mach, state.altitude_ft)
-    if not callable(poly):  # each power's coefficients contiguous, for predict._horner
-        poly = np.moveaxis(np.ascontiguousarray(np.moveaxis(poly, -1, 0)), 0, -1)
-    return PathConstants(state, poly, beta, dev.temperature_ratio(h_m, sc.isa_deviation_k),
-                         fuel_terms)
-
-
-def _path_quantities(models: ApmModels, sc: Scenario, h_ft, mass, const=None):
-    """Rates and forces at altitudes ``h_ft`` (K,) for masses (W, K); ``const``: the
-    altitudes' :func:`path_constants` if already known."""
-    const = path_constants(models, sc, h_ft) if const is None else const
-    state = replace(const.state, mass_kg=np.asarray(mass, dtype=float))
-    sign = 1.0 if sc.phase == "climb" else -1.0
-    rate, cl, cd, thrust = predict.rates(state, const.beta, models.polar, models.wing_area_m2,
-                                         sign, poly=const.poly)
-    return state, rate, rate * const.ratio, cl, cd, thrust, const.beta  # geometric, dHp/dt
-
-
-def _fuel_flow(models: ApmModels, sc: Scenario, state, rate, thrust, const=None):
-    """The fuel model's fuel flow [kg/s] at the states (W, K), or None."""
-    if models.fuel is None:
-        return None
-    h_m = ft_to_m(state.altitude_ft)
-    if sc.phase == "climb":
-        terms = None if const is None else const.fuel_terms
-        return models.fuel.climb_kg_s(thrust, state.mach, h_m, rate, terms)
-    idle = models.fuel.descent_kg_s(h_m) if const is None else const.fuel_terms
-    return np.broadcast_to(idle, rate.shape)
-
-
-def _model_mass(models, sc, start, nodes, wts, m_nodes, up, const):
-    """Fixed-point passes of the node masses from the fuel model's burn (as
-    predict.climb_path): the start mass less the fuel burnt up to each node."""
-    for _ in range(predict.MASS_PASSES):
-        state, rate, rate_p, _, _, thrust, _ = _path_quantities(models, sc, nodes, m_nodes,
-                                                                const)
-        ff = _fuel_flow(models, sc, state, rate, thrust, const)
-        new = (np.asarray(start.weights_kg, dtype=float)[:, None]
-               - predict.fuel_at_nodes(wts, rate_p, ff, from_top=not up))
-        new = np.where(np.isfinite(new), new, m_nodes)
-        change = float(np.max(np.abs(new - m_nodes), initial=0.0))
-        m_nodes = new
-        if change < predict.MASS_TOLERANCE_KG:
-            break
-    return m_nodes
-
-
-def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None) -> dict:
+def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None,
+                     step_ft: float | None = None) -> dict:
     """Columns (one row per weight and level, flight order), stops and extrapolations."""
-    h_fl = np.asarray(sc.levels_ft, dtype=float)
+    return predict_scenarios(models, [(sc, start)], step_ft)[0]
+
+
+def predict_scenarios(models: ApmModels, items: list, step_ft: float | None = None
+                      ) -> list[dict]:
+    """:func:`predict_scenario` of (scenario, start) pairs of one phase."""
+    legs, masses, starts = [], [], []
+    for sc, start in items:
+        if start is None:
+            start = Start(np.asarray(sc.weights_kg, dtype=float), None, None, None)
+        m_lv = start.weights_kg
+        if models.uses_fuel_burn and start.mass_levels_kg is not None:
+            m_lv = start.mass_levels_kg  # the reference's fuel burnt, as the table's
+        legs.append(leg(models, sc, step_ft))
+        masses.append(m_lv)
+        starts.append(start)
+    # One leg at a time: each is vectorised over its weights; stacking the legs into one
+    # (rows, nodes) problem measured slower (bench/scenario_results.md: the arrays leave
+    # the cache).
+    flights = [predict.fly(models, lg, m, models.fuel, models.fuel_mass)
+               for lg, m in zip(legs, masses, strict=True)]
+    return [_scenario_columns(models, sc, start, lg, m_lv, fl) for (sc, _), start, lg, m_lv, fl
+            in zip(items, starts, legs, masses, flights, strict=True)]
+
+
+def _scenario_columns(models, sc, start, lg, m_lv, fl) -> dict:
     up = sc.phase == "climb"
-    h_asc = h_fl if up else h_fl[::-1]
-    if start is None:
-        start = Start(np.asarray(sc.weights_kg, dtype=float), None, None, None)
-    fuel = start.fuel_since_start_kg if models.uses_fuel_burn else None
-    if fuel is not None and not up:
-        fuel = fuel[:, ::-1]  # to ascending altitude
-    nodes, wts, segs = quadrature_nodes(h_asc, breaks_ft(models, sc), models.step_ft)
-    m_nodes = _mass(start.weights_kg, fuel, h_asc, nodes)
-    const = path_constants(models, sc, nodes)
-    if models.fuel is not None and models.fuel_mass:
-        m_nodes = _model_mass(models, sc, start, nodes, wts, m_nodes, up, const)
-    state, rate, rate_p, cl_n, _, thrust_n, _ = _path_quantities(models, sc, nodes, m_nodes,
-                                                                 const)
-    t_asc = predict.integrate(rate_p, wts, segs, h_asc.size, 0.0)
-    ff = _fuel_flow(models, sc, state, rate, thrust_n, const)
-    f_asc = None if ff is None else _cumulate(ff * FT_M / rate_p, wts, segs, h_asc.size)
-    v_nm_min = m_s_to_kt(state.tas_m_s) / 60.0 * np.sqrt(
-        1.0 - np.clip(rate / state.tas_m_s, -1, 1) ** 2)
-    d_asc = _cumulate(v_nm_min / m_s_to_ft_min(rate_p), wts, segs, h_asc.size)
-    if up:
-        t_fl, d_fl, f_fl = t_asc, d_asc, f_asc
-    else:  # from the top down
-        t_fl = (t_asc[:, -1:] - t_asc)[:, ::-1]
-        d_fl = (d_asc[:, -1:] - d_asc)[:, ::-1]
-        f_fl = None if f_asc is None else (f_asc[:, -1:] - f_asc)[:, ::-1]
+    h_asc = lg.levels_ft
+    t_asc, f_asc, d_asc = predict.integrals(fl)
+
+    def flight_order(x):  # ascending (W, L) -> from the start level
+        return x if up else x[:, ::-1]
+
+    t_fl = t_asc if up else (t_asc[:, -1:] - t_asc)[:, ::-1]
+    d_fl, f_fl = flight_order(d_asc), None if f_asc is None else flight_order(f_asc)
     # Stops: the first node (in flight order) where the rate is not positive.
     stops, keep = [], np.ones(t_fl.shape, dtype=bool)
-    for i, w in enumerate(start.weights_kg):
-        bad = np.flatnonzero(~(rate_p[i] > 0))
+    h_fl = np.asarray(sc.levels_ft, dtype=float)
+    reach = np.full(t_fl.shape[0], h_fl.size) if start.reach is None else start.reach
+    for i, w in enumerate(fl.start_kg):
+        keep[i, reach[i]:] = False  # a ragged reference: each weight to its own top
+        bad = np.flatnonzero(~(fl.pressure_rate_m_s[i] > 0))
         if not bad.size:
             continue
         k = bad[0] if up else bad[-1]
-        seg = int(segs[k])
+        seg = int(fl.segs[k])
         last = seg if up else h_asc.size - 1 - (seg + 1)  # last reachable level, flight order
+        if last + 1 >= reach[i]:
+            continue  # past its own top
         keep[i, last + 1:] = False
         what = ("cannot climb past" if up else "no descent at")
-        stops.append(f"scenario {sc.name}, {w:,.0f} kg: {what} {nodes[k]:,.0f} ft "
+        stops.append(f"scenario {sc.name}, {w:,.0f} kg: {what} {fl.nodes[k]:,.0f} ft "
                      f"({'thrust below drag' if up else 'thrust at or above drag'}); "
                      f"stopped after {h_fl[last]:,.0f} ft")
     t_fl = np.where(keep, t_fl, np.nan)
     d_fl = np.where(keep, d_fl, np.nan)
-    # States at the levels (flight order).
-    m_lv = _mass(start.weights_kg, fuel, h_asc, h_fl)
-    if f_fl is not None and models.fuel_mass:
-        m_lv = np.where(keep, np.asarray(start.weights_kg, dtype=float)[:, None] - f_fl, m_lv)
-    st, rate_g, rate_lv, cl, cd, thrust, beta = _path_quantities(models, sc, h_fl, m_lv)
+    # States at the levels (ascending, then flight order).
+    m_asc = np.broadcast_to(np.asarray(m_lv, dtype=float).reshape(len(fl.start_kg), -1),
+                            t_asc.shape)
+    if f_asc is not None and models.fuel_mass:
+        m_asc = np.where(flight_order(keep), fl.start_kg[:, None] - f_asc, m_asc)
+    st, rate_lv, cl, cd, thrust, beta = predict.at_levels(models, lg, m_asc)
+    rate_g = rate_lv
+    rate_lv = rate_lv * predict.dev.temperature_ratio(predict.ft_to_m(h_asc), sc.isa_deviation_k)
     W, L = t_fl.shape
-    full = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (W, L))  # noqa: E731
+    full = lambda x: flight_order(np.broadcast_to(np.asarray(x, dtype=float), (W, L)))  # noqa: E731
     rate_name = "roc" if up else "rod"
     cols = {
-        "weight_kg": full(start.weights_kg[:, None]), "altitude_ft": full(h_fl),
+        "weight_kg": np.broadcast_to(fl.start_kg[:, None], (W, L)), "altitude_ft": full(h_asc),
         "time_pred_min": t_fl, "distance_pred_nm": d_fl,
         "tas_kt": full(m_s_to_kt(st.tas_m_s)),
-        "cas_kt": full(m_s_to_kt(isa.mach_to_cas(st.mach, ft_to_m(h_fl)))),
-        "mach": full(st.mach), f"{rate_name}_pred_ft_min": m_s_to_ft_min(rate_lv),
-        f"{rate_name}_geometric_ft_min": m_s_to_ft_min(rate_g), "thrust_n": full(thrust),
-        "drag_n": cd * st.q_pa * models.wing_area_m2, "cl": cl, "cd": cd,
-        f"{sc.phase}_factor": full(st.factor), "mass_kg": m_lv, "throttle": full(beta),
+        "cas_kt": full(m_s_to_kt(isa.mach_to_cas(st.mach, ft_to_m(h_asc)))),
+        "mach": full(st.mach), f"{rate_name}_pred_ft_min": full(m_s_to_ft_min(rate_lv)),
+        f"{rate_name}_geometric_ft_min": full(m_s_to_ft_min(rate_g)), "thrust_n": full(thrust),
+        "drag_n": full(cd * st.q_pa * models.wing_area_m2), "cl": full(cl), "cd": full(cd),
+        f"{sc.phase}_factor": full(st.factor), "mass_kg": full(m_asc), "throttle": full(beta),
     }
     if f_fl is not None:
         cols["fuel_pred_kg"] = np.where(keep, f_fl, np.nan)
@@ -635,11 +558,9 @@ def predict_scenario(models: ApmModels, sc: Scenario, start: Start | None = None
                     100.0 * (d_fl - start.distance_ref_nm) / start.distance_ref_nm, np.nan)
     keep_flat = keep.ravel()
     columns = {k: np.asarray(v, dtype=float).ravel()[keep_flat] for k, v in cols.items()}
-    used = {"mach": np.concatenate([state.mach, st.mach]),
-            "altitude_ft": np.concatenate([nodes, h_fl]),
-            "cl": np.concatenate([cl_n[rate_p > 0], cl[keep]]),
-            "weight_kg": m_lv[keep]}
-    return {"columns": columns, "stops": stops,
+    used = predict.used_states(fl, [(st, np.where(flight_order(keep), cl, np.nan))])
+    used["weight_kg"] = full(m_asc)[keep]
+    return {"columns": columns, "stops": stops, "flight": fl,
             "extrapolations": limits.extrapolations(_ranges(models, sc), used,
                                                     sc.isa_deviation_k)}
 
@@ -676,21 +597,35 @@ def time_stats(columns: dict) -> dict | None:
     return out
 
 
+# The build artefacts a scenario run flies: recorded in its manifest, so that the report
+# shows only scenario outputs made from the build they sit in.
+BUILD_INPUTS = {"climb": ("thrust.json", "drag.json", "fuel.json", "identification.json"),
+                "descent": ("thrust.json", "drag.json", "fuel.json", "identification.json",
+                            "descent_errors.json")}
+STAGE = "scenarios"
+
+
 def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
         form: str | None = None, write: bool = True) -> dict:
-    """Predict every scenario of ``phase`` in the file; write <out>/scenarios/."""
+    """Predict every scenario of ``phase`` in the file; write <out>/scenarios/.
+
+    The phase's Parquet files and summary.json (both phases' entries) are committed
+    together or not at all, with a manifest (``scenarios/.apm/scenarios.json``) that
+    records the sha256 of the build artefacts flown (:func:`build_hashes`)."""
     started = time.time()
     scenarios = [s for s in load_scenarios(scenario_file) if s.phase == phase]
+    if not scenarios:
+        raise InputError(f"{scenario_file}: no {phase} scenarios (phase: {phase}); nothing "
+                         f"to predict with apm predict-{phase}")
     for sc in scenarios:  # start masses this aircraft can have
         plausibility.check_start_masses(case, sc.weights_kg, f"{sc.source}: scenario {sc.name}")
     models = ApmModels.from_build(case, out, phase, form)
     results, warnings = [], []
     folder = Path(out) / "scenarios"
     tables: dict = {}
-    for sc in scenarios:
-        h_asc = np.sort(np.asarray(sc.levels_ft, dtype=float))
-        start = _reference(sc, h_asc, tables) if sc.reference is not None else None
-        res = predict_scenario(models, sc, start)
+    items = [(sc, _reference(sc, np.sort(np.asarray(sc.levels_ft, dtype=float)), tables)
+              if sc.reference is not None else None) for sc in scenarios]
+    for (sc, start), res in zip(items, predict_scenarios(models, items), strict=True):
         for x in res["extrapolations"]:
             warnings.append(f"scenario {sc.name}: outside the fitted range: {limits.describe(x)}")
         entry = {"scenario": sc.name, "phase": sc.phase, "method": case.method,
@@ -706,7 +641,8 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
                                      and start.fuel_since_start_kg is not None
                                      else "constant (the start mass)"),
                  "stats": time_stats(res["columns"]), "stops": res["stops"],
-                 "extrapolations": res["extrapolations"], "file": f"{sc.name}.parquet"}
+                 "extrapolations": res["extrapolations"], "file": f"{sc.name}.parquet",
+                 "csv": f"{sc.name}.csv", "last_level": last_level(res["columns"])}
         results.append((entry, res["columns"]))
     if strict and warnings:
         raise InputError(f"--strict: {len(warnings)} extrapolation(s); first: {warnings[0]}")
@@ -718,19 +654,96 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     if write:
         prov = art.provenance(case.path, [scenario_file, Path(out) / "drag.json",
                                           Path(out) / "thrust.json"], started)
-        for entry, cols in results:
-            art.write_parquet(folder / entry["file"], cols, {**entry, "provenance": prov})
-        _write_summary(folder / "summary.json", phase, summary, prov)
+        old, build = _other_phase(folder, phase)
+        build[phase] = build_hashes(out, phase)
+        record = {"lineage": lineage.fingerprint(case), "build": build}
+        with art.stage_outputs(folder, STAGE, record):
+            for entry, cols in results:
+                art.write_parquet(folder / entry["file"], cols, {**entry, "provenance": prov})
+                art.write_bytes(folder / entry["csv"], csv_text(cols))
+            for e in old:  # the other phase's files, unchanged, in the same set
+                for name in (e["file"], e.get("csv")):
+                    if name and (folder / name).is_file():
+                        art.write_bytes(folder / name, (folder / name).read_bytes())
+            art.write_json(folder / "summary.json",
+                           {"method": summary["method"],
+                            "scenario_file": summary["scenario_file"],
+                            "scenarios": old + summary["scenarios"], "provenance": prov})
     return summary
 
 
-def _write_summary(path: Path, phase: str, summary: dict, prov: dict) -> None:
-    """summary.json holds both phases: this phase's entries replace its old ones."""
-    old = []
-    if path.exists():
-        try:
-            old = [e for e in art.read_json(path).get("scenarios", []) if e["phase"] != phase]
-        except (InputError, KeyError, TypeError):
-            old = []
-    art.write_json(path, {"method": summary["method"], "scenario_file": summary["scenario_file"],
-                          "scenarios": old + summary["scenarios"], "provenance": prov})
+def last_level(columns: dict) -> list[dict]:
+    """Per weight, the last level reached: time [min], fuel [kg] (with a fuel model)
+    and still-air distance [NM] from the start level."""
+    out = []
+    for w in np.unique(columns["weight_kg"]):
+        sel = np.flatnonzero(columns["weight_kg"] == w)
+        i = sel[-1]  # rows in flight order: the last one reached
+        row = {"weight_kg": float(w), "altitude_ft": float(columns["altitude_ft"][i]),
+               "time_pred_min": float(columns["time_pred_min"][i]),
+               "distance_pred_nm": float(columns["distance_pred_nm"][i])}
+        if "fuel_pred_kg" in columns:
+            row["fuel_pred_kg"] = float(columns["fuel_pred_kg"][i])
+        out.append(row)
+    return out
+
+
+def csv_text(columns: dict) -> bytes:
+    """The scenario's columns as CSV (the Parquet file's columns, full precision)."""
+    names = list(columns)
+    lines = [",".join(names)]
+    for row in zip(*(columns[n] for n in names), strict=True):
+        lines.append(",".join("" if not np.isfinite(v) else repr(float(v)) for v in row))
+    return ("\n".join(lines) + "\n").encode("ascii")
+
+
+def build_hashes(out: Path, phase: str) -> dict:
+    """sha256 of the build artefacts a scenario run of ``phase`` flies (those that exist)."""
+    return {n: art.sha256_file(Path(out) / n) for n in BUILD_INPUTS[phase]
+            if (Path(out) / n).is_file()}
+
+
+def _other_phase(folder: Path, phase: str) -> tuple[list[dict], dict]:
+    """The other phase's entries of the committed summary, if it and its files are intact
+    and from this build, and the build hashes recorded for them."""
+    try:
+        saved, build = committed_summary(folder.parent, with_build=True)
+    except (InputError, OSError):
+        return [], {}
+    other = [e for e in saved["scenarios"] if e.get("phase") != phase]
+    return other, {k: v for k, v in build.items() if k != phase and other}
+
+
+def committed_summary(out: Path, with_build: bool = False):
+    """``<out>/scenarios/summary.json`` after checking that it, and each scenario file it
+    lists, is the set the last scenario run committed (its manifest's sha256) from the
+    build artefacts now in ``out``; InputError saying what does not match."""
+    folder = Path(out) / "scenarios"
+    art.recover(folder)
+    path = folder / "summary.json"
+    if not path.is_file():
+        raise InputError(f"{path}: no scenario results")
+    manifest = art.read_manifest(folder, STAGE)
+    if manifest is None:
+        raise InputError(f"{path}: not listed in a scenario manifest ({folder / art.MANIFEST_DIR}"
+                         f"/{STAGE}.json): written by hand, by an older apm, or copied in")
+    files = manifest.get("files")
+    summary = art.read_json(path)
+    names = ["summary.json"] + [e.get("file") for e in summary.get("scenarios", [])
+                                if isinstance(e, dict)]
+    for name in names:
+        if not isinstance(files, dict) or not isinstance(name, str) or name not in files:
+            raise InputError(f"{folder}: {name} is not in the scenario manifest")
+        if art.sha256_file(folder / name) != files[name]:
+            raise InputError(f"{folder / name}: differs from the file the scenario run wrote "
+                             "(edited, or copied from another build)")
+    build = manifest.get("build") if isinstance(manifest.get("build"), dict) else {}
+    for phase in sorted({e.get("phase") for e in summary.get("scenarios", [])}):
+        now, then = build_hashes(out, phase), build.get(phase)
+        stale = (sorted(n for n in set(now) | set(then) if now.get(n) != then.get(n))
+                 if isinstance(then, dict) else ["none recorded"])
+        if stale:
+            raise InputError(f"{folder}: {phase} scenarios made from other build artefacts than "
+                             f"those in {out} ({', '.join(stale)}); rerun apm predict-{phase} "
+                             "--scenario")
+    return (summary, build) if with_build else summary

@@ -25,6 +25,7 @@ from apm_cli.models.drag import DragPolar
 from apm_cli.models.thrust import DEFAULT_SCALES, ThrustModel
 from apm_cli.models.thrust_temperature import thrust_temperature_factor
 from apm_cli.schedule import SpeedSchedule
+from apm_cli.units import m_s_to_kt
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIMB = ROOT / "datasets" / "b737-400" / "climb.parquet"
@@ -43,8 +44,8 @@ def write_scenarios(path: Path, items: list[dict]) -> Path:
 
 
 def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, tmp_path):
-    """The table's own schedule, weights and levels as a scenario: the same times as
-    predict-climb/predict-descent (to 1e-6 min), measured from the start level."""
+    """The table's own schedule, weights and levels as a scenario: the same bits as
+    predict-climb/predict-descent (one engine), measured from the start level."""
     b = build("improved", tmp_path_factory)
     f = write_scenarios(tmp_path / "train.yaml", [
         {"name": "train-climb", "phase": "climb", "schedule": TRAIN_CLIMB,
@@ -63,23 +64,29 @@ def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, 
     climb, _ = art.read_parquet(out / "scenarios" / "train-climb.parquet")
     table, _ = art.read_parquet(b.out / "climb_prediction.parquet")
     assert climb["time_pred_min"].size == table["time_pred_min"].size == 297
-    t0 = np.repeat(table["time_min"][table["altitude_ft"] == 10000], 27)
-    np.testing.assert_allclose(climb["time_pred_min"] + t0, table["time_pred_min"], rtol=0,
-                               atol=1e-6)
-    np.testing.assert_array_equal(climb["weight_kg"] + 0, np.repeat(
-        np.unique(table["mass_kg"][table["altitude_ft"] == 10000]), 27))
-    # fuel (issue 14): the same burn since the start level, and the same masses from it
-    f0 = np.repeat(table["fuel_pred_kg"][table["altitude_ft"] == 10000], 27)
-    np.testing.assert_allclose(climb["fuel_pred_kg"] + f0, table["fuel_pred_kg"], rtol=0,
-                               atol=1e-3)
-    np.testing.assert_allclose(climb["mass_kg"], table["mass_kg"], rtol=0, atol=1e-3)
+    top, first = (table["mass_kg"][table["altitude_ft"] == h] for h in (36000, 10000))
+    assert np.all(first - top > 100.0)  # the fuel model's masses: the mass loop is compared
+
+    def start(col):  # the table's value at each weight's start level, per row
+        return np.repeat(table[col][table["altitude_ft"] == 10000], 27)
+
+    eq = np.testing.assert_array_equal
+    eq(start("time_min") + climb["time_pred_min"], table["time_pred_min"])
+    eq(start("fuel_kg") + climb["fuel_pred_kg"], table["fuel_pred_kg"])
+    eq(start("distance_nm") + climb["distance_pred_nm"], table["distance_pred_nm"])
+    eq(climb["weight_kg"], start("mass_kg"))
+    for col in ("mass_kg", "roc_pred_ft_min", "cl", "cd", "thrust_n", "mach", "climb_factor"):
+        eq(climb[col], table[col], err_msg=col)
+    eq(climb["tas_kt"], m_s_to_kt(table["tas_m_s"]))
 
     descent, _ = art.read_parquet(out / "scenarios" / "train-descent.parquet")
     dtab, _ = art.read_parquet(b.out / "descent_prediction.parquet")
-    t = dtab["time_pred_min"][::-1]  # table: time to 1,500 ft, by altitude ascending
-    np.testing.assert_allclose(descent["time_pred_min"], t[0] - t, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(descent["fuel_pred_kg"], dtab["fuel_pred_kg"][::-1], rtol=0,
-                               atol=1e-3)
+    for col in ("fuel_pred_kg", "distance_pred_nm", "rod_pred_ft_min", "cl", "cd", "thrust_n",
+                "throttle"):
+        eq(descent[col], dtab[col][::-1], err_msg=col)  # the table by altitude ascending
+    eq(descent["mass_kg"], dtab["weight_kg"][::-1])
+    t = dtab["time_pred_min"][::-1]  # time to 1,500 ft: from the top, the same to 1e-12
+    np.testing.assert_allclose(descent["time_pred_min"], t[0] - t, rtol=0, atol=1e-12)
 
     summary = json.loads((out / "scenarios" / "summary.json").read_text())
     by = {e["scenario"]: e for e in summary["scenarios"]}
@@ -298,3 +305,34 @@ def test_case_thrust_temperature_parameters_are_validated(tmp_path):
     p.write_text(yaml.safe_dump(raw))
     e = load_case(p).engines
     assert (e.temperature_corner_k, e.temperature_lapse_per_k) == (12.0, 0.01)
+
+
+def test_a_sampled_speed_profile_flies_like_its_schedule():
+    """The engine's recorded-profile input (predict.SampledSpeed, for apm validate): the
+    training schedule sampled every 500 ft as CAS and Mach flies the schedule's climb
+    (times within 1e-3 min over 10,000..36,000 ft, measured 1.2e-4: the Mach is linear
+    between the samples of a constant CAS; its Mach exactly above the crossover)."""
+    from apm_cli import predict
+
+    schedule = SpeedSchedule(250.0, 10000.0, 280.0, 0.74)
+    h = np.arange(10000.0, 36001.0, 500.0)
+    h_m = h * 0.3048
+    cas = np.where(schedule.on_mach(h_m), 400.0, 280.0)  # CAS where the Mach does not bind
+    speed = predict.SampledSpeed(tuple(h), cas_kt=tuple(cas),
+                                 mach=tuple(np.where(schedule.on_mach(h_m), 0.74, 0.95)))
+    above = h_m > schedule.crossover_altitude_m + 200.0
+    np.testing.assert_allclose(speed.mach_number(h_m[above]), 0.74, rtol=0, atol=1e-15)
+    models = synthetic_models(0.0)
+    levels = np.arange(10000.0, 36001.0, 2000.0)
+    crossover = float(schedule.crossover_altitude_m / 0.3048)
+    times = []
+    for sp, breaks in ((schedule, (crossover,)), (speed, speed.breaks_ft)):
+        leg = predict.Leg(sp, levels, breaks_ft=(*breaks, 36089.24), step_ft=50.0,
+                          extrapolate=True)
+        t, fuel, dist = predict.integrals(predict.fly(models, leg, np.array([52000.0])))
+        assert fuel is None and np.all(np.diff(dist[0]) > 0)
+        times.append(t[0])
+    assert times[0][-1] > 8.0  # a real climb
+    np.testing.assert_allclose(times[1], times[0], rtol=0, atol=1e-3)
+    with pytest.raises(InputError, match="ascending"):
+        predict.SampledSpeed((1000.0, 1000.0), mach=(0.5, 0.5))
