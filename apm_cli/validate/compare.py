@@ -17,7 +17,6 @@ fuel flow along the recorded path where the ``[peers]`` extra is installed).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ import numpy as np
 from .. import artefacts as art
 from .. import atmosphere as isa
 from .. import isa_deviation as dev
-from .. import limits, scenarios
+from .. import limits, predict, scenarios
 from ..errors import InputError
 from ..units import ft_to_m, m_s_to_kt
 from . import flight as fl
@@ -34,42 +33,18 @@ from .peers import openap_fuel
 FOLDER = "validate"
 
 
-@dataclass(frozen=True)
-class RecordedProfile:
-    """The recorded Mach against pressure altitude, as a speed schedule for the engine:
-    linear between the levels ``h_ft`` (ascending), so dM/dh is constant inside every
-    interval of the prediction and no quadrature node straddles a kink. The crossover
-    and transition sit on the first level: no schedule break inside the range."""
-
-    h_ft: tuple[float, ...]
-    mach: tuple[float, ...]
+class RecordedProfile(predict.SampledSpeed):
+    """The recorded Mach against pressure altitude (the engine's :class:`SampledSpeed`,
+    linear between the levels), as a scenario's schedule: the crossover and transition
+    sit on the first level, so the schedule adds no break inside the range."""
 
     @property
     def crossover_altitude_m(self) -> float:
-        return float(ft_to_m(self.h_ft[0]))
+        return float(ft_to_m(self.altitude_ft[0]))
 
     @property
     def transition_altitude_ft(self) -> float:
-        return float(self.h_ft[0])
-
-    def mach_number(self, h_m):
-        return np.interp(np.asarray(h_m, dtype=float), ft_to_m(np.array(self.h_ft)), self.mach)
-
-    def _dmach_dh(self, h_m):
-        knots, m = ft_to_m(np.array(self.h_ft)), np.array(self.mach)
-        slope = np.diff(m) / np.diff(knots)
-        h = np.asarray(h_m, dtype=float)
-        i = np.clip(np.searchsorted(knots, h, side="right") - 1, 0, slope.size - 1)
-        at_knot = np.isclose(h, knots[np.clip(i, 0, knots.size - 1)], rtol=0, atol=1e-9)
-        below = slope[np.clip(i - 1, 0, slope.size - 1)]
-        return np.where(at_knot & (i > 0), 0.5 * (below + slope[i]), slope[i])
-
-    def dtas_dh(self, h_m):
-        """ISA dV/dh [1/s]: V = M a(h), dV/dh = a dM/dh + M da/dh."""
-        h = np.asarray(h_m, dtype=float)
-        a = isa.speed_of_sound_m_s(h)
-        da = isa.GAMMA * isa.R_AIR * isa.temperature_gradient_k_m(h) / (2.0 * a)
-        return a * self._dmach_dh(h) + self.mach_number(h) * da
+        return float(self.altitude_ft[0])
 
 
 def predict_along(models, kind: str, levels_ft, mach, start_mass_kg: float,
@@ -77,8 +52,8 @@ def predict_along(models, kind: str, levels_ft, mach, start_mass_kg: float,
     """THE call into the trajectory engine (one phase; levels in flight order, the
     recorded Mach there): columns in flight order, stops, extrapolations."""
     order = np.argsort(levels_ft)
-    profile = RecordedProfile(tuple(np.asarray(levels_ft, float)[order]),
-                              tuple(np.asarray(mach, float)[order]))
+    profile = RecordedProfile(altitude_ft=tuple(np.asarray(levels_ft, float)[order]),
+                              mach=tuple(np.asarray(mach, float)[order]))
     sc = scenarios.Scenario(kind, kind, profile, float(isa_deviation_k),
                             tuple(map(float, levels_ft)), (float(start_mass_kg),), None, Path())
     res = scenarios.predict_scenario(models, sc)
