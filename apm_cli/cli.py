@@ -153,6 +153,10 @@ class _Run:
 
     def __enter__(self):
         try:
+            if self.config == DEFAULT_CONFIG and not self.config.is_file():  # outside the repo
+                raise InputError("no --config given, and the repository's default "
+                                 f"{DEFAULT_CONFIG} is not here: give --config CASE.yaml "
+                                 "(apm init NAME writes one)")
             self.case = load_case(self.config)
             if self.method is not None:
                 if self.method not in METHODS:
@@ -667,6 +671,9 @@ def report_cmd(
         result = report.build(r.case, r.out, table2)
         checked = method or r.case.method
         rows_key = t2.METHOD_SETS[checked][0]
+        if rows_key not in result["table2"] and "paper" in result["table2"]["failed"]:
+            raise InputError(f"{r.out / 'paper'}: the paper method's build failed: "
+                             f"{result['table2']['failed']['paper']}")
         if rows_key not in result["table2"]:
             raise InputError(f"{r.out / 'paper'}: no paper-method build to report; run "
                              f"apm run --config {r.case.path} --method paper")
@@ -748,10 +755,13 @@ def run_cmd(
     scheduler: SchedulerOpt = None,
     force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
     allow_dropped: AllowDroppedOpt = False,
+    strict: Annotated[bool, typer.Option(
+        "--strict", help="Exit 1 if the paper method (the baseline) fails [default: a "
+        "yellow line, its report column marked failed, exit 0].")] = False,
 ):
     """Every stage and the report, skipping stages whose recorded input hashes are
-    unchanged."""
-    from . import run
+    unchanged; then the accuracy of each method and the report's path."""
+    from . import run, summary
 
     methods = run.RUN_METHODS if method is RunMethod.both else (method.value,)
     with _Run(config, out, json_, quiet, debug) as r:
@@ -760,16 +770,24 @@ def run_cmd(
         def on_stage(row):
             if not json_:
                 err_console.print(f"{row['stage']:16s} {row['method']:9s} {row['status']:8s} "
-                                  f"{row['reason']}", highlight=False, markup=False)
+                                  f"{row['reason']}", highlight=False, markup=False,
+                                  style="yellow" if row["status"] == "failed" else None)
             for w in row["warnings"]:
                 err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
                                   soft_wrap=True)
 
         result = run.run_case(r.case, r.out, settings, methods, force, on_stage,
-                              r.ga_progress("GA"), allow_dropped=allow_dropped)
+                              r.ga_progress("GA"), allow_dropped=allow_dropped, strict=strict)
+        for line in [summary.failure_line(m, why) for m, why in result["failures"].items()] \
+                + summary.identification_warnings(r.out):
+            err_console.print(f"[yellow]warning: {escape(line)}[/yellow]", highlight=False,
+                              soft_wrap=True)
         if json_:
             typer.echo(json.dumps(result, indent=2, default=str))
         elif result["report"] is not None:
+            for line in summary.accuracy_lines(r.out, methods, result["report"]["truth"],
+                                               result["failures"]):
+                out_console.print(line, highlight=False, markup=False, soft_wrap=True)
             out_console.print(f"report: {result['report']['html']}")
         else:
             out_console.print(f"no report: it needs the improved method's build in {r.out}")

@@ -23,10 +23,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
+from . import __version__, summary
 from . import artefacts as art
 from .config import Case
-from .errors import InputError
+from .errors import ApmError, InputError
 
 LEDGER = "run.json"
 RUN_METHODS = ("improved", "paper")
@@ -183,23 +183,39 @@ def run_method(case: Case, out: Path, settings, force: bool = False,
 def run_case(case: Case, out: Path, settings, methods: tuple[str, ...] = RUN_METHODS,
              force: bool = False, on_stage: Callable[[dict], None] | None = None,
              progress: Callable | None = None, table2_path: Path | None = None,
-             allow_dropped: bool = False) -> dict:
+             allow_dropped: bool = False, strict: bool = False) -> dict:
     """Every stage of each method, then the report when the improved build exists.
 
-    Returns ``{"stages": [row, ...], "report": {...} | None}``.
+    Returns ``{"stages": [row, ...], "report": {...} | None, "failures": {method: why}}``:
+    a paper method that fails is a failure, not an error, unless ``strict``.
     """
     from . import report
 
-    rows: list[dict] = []
+    rows: list[dict] = []  # every stage's row as it is reported (a failed method's too)
     warned: set[str] = set()
+    failures: dict[str, str] = {}
+
+    def seen(row):
+        rows.append(row)
+        if on_stage is not None:
+            on_stage(row)
+
     for method in methods:
         m_case = dataclasses.replace(case, method=method)
-        rows += run_method(m_case, method_out(out, method), settings, force, on_stage,
-                           progress, warned, allow_dropped)
-    result: dict = {"stages": rows, "report": None}
+        m_out = method_out(out, method)
+        try:
+            run_method(m_case, m_out, settings, force, seen, progress, warned, allow_dropped)
+        except ApmError as exc:  # the baseline may not fit a new aircraft: say why, go on
+            if method != "paper" or strict:
+                raise
+            failures[method] = summary.paper_failed(m_out, rows, exc, seen)
+            continue
+        failures.update(summary.after_method(method, m_out, strict))
+    result: dict = {"stages": rows, "report": None, "failures": failures}
     if "improved" in methods or (out / "climb_errors.json").is_file():
         started = time.perf_counter()
         built = report.build(case, out, table2_path)
         result["report"] = {"table2": built["table2"], "html": str(built["html"]),
+                            "truth": built["truth"],
                             "wall_time_s": round(time.perf_counter() - started, 3)}
     return result

@@ -30,7 +30,9 @@ import dataclasses
 from pathlib import Path
 
 from .. import artefacts as art
+from .. import summary
 from .. import truth as truthm
+from ..errors import InputError
 from . import analysis, columns, figures, html, offtable
 from . import fuel as fuel_report
 from . import identification as ident_report
@@ -57,6 +59,24 @@ def _runs(case, out: Path) -> tuple[Run, Run | None, Run | None]:
                     case=dataclasses.replace(case, method="paper"))
                 if (ga_dir / "descent_errors.json").is_file() else None)
     return improved, paper, paper_ga
+
+
+def _usable(run: Run | None, paper: dict, case, failed: dict) -> Run | None:
+    """``run`` when its Table 2 rows can be computed and every trajectory was completed;
+    else None, with the reason in ``failed[run.label]`` (what ``apm run`` recorded, the
+    failed trajectories, or the missing or stale artefact)."""
+    if run is None:
+        return None
+    why = "; ".join(summary.prediction_failures(run.out)) or None
+    try:
+        t2.model_rows(run, paper)
+        t2.truth_rows(run, paper, case.engines.count)
+    except InputError as exc:
+        why = summary.recorded_failure(run.out) or why or " ".join(str(exc).split())
+    if why is None:
+        return run
+    failed[run.label] = why
+    return None
 
 
 def build(case, out: Path, table2_path: Path | None = None) -> dict:
@@ -86,6 +106,8 @@ def build(case, out: Path, table2_path: Path | None = None) -> dict:
     out = Path(out)
     paper = load_paper_table(table2_path or default_table2_path())
     improved, paper_run, paper_ga = _runs(case, out)
+    failed: dict[str, str] = {}  # a baseline that failed or is stale: shown, never blocking
+    paper_run, paper_ga = (_usable(r, paper, case, failed) for r in (paper_run, paper_ga))
     runs = [r for r in (improved, paper_run, paper_ga) if r is not None]
     report_dir = out / "report"
     fig_dir = report_dir / "figures"
@@ -97,6 +119,8 @@ def build(case, out: Path, table2_path: Path | None = None) -> dict:
         "paper_out": str(paper_run.out) if paper_run else None,
         "paper_table": str(paper["path"]),
         "factors": dict(case.table2_factors),
+        "same_aircraft": t2.same_aircraft(case, table2_path),
+        "failed": failed,
         "rows": t2.model_rows(improved, paper),
         "truth_rows": t2.truth_rows(improved, paper, case.engines.count),
     }
@@ -159,6 +183,7 @@ def print_table2(console, table2: dict, method: str | None = None,
     an 80-column terminal.
     """
     from rich import box
+    from rich.markup import escape
     from rich.table import Table
 
     keep = ("Row", "MSE (ours)", "Unit", "N", "MSE (paper)", "Ratio ours/paper", "Allowed",
@@ -167,6 +192,9 @@ def print_table2(console, table2: dict, method: str | None = None,
              "Allowed": "allowed", "Within": "ok"}
     index = [t2.COLUMNS.index(c) for c in keep]
     factors = table2.get("factors", {})
+    compare = table2.get("same_aircraft", True)
+    for line in t2.failed_lines(table2):
+        console.print(f"[yellow]{escape(line)}[/yellow]", highlight=False, soft_wrap=True)
     for key, title in t2.SETS:
         rows = table2.get(key)
         if not rows or (method is not None and key not in t2.METHOD_SETS[method]):
@@ -176,7 +204,9 @@ def print_table2(console, table2: dict, method: str | None = None,
         for c in keep:
             t.add_column(short.get(c, c), justify="left" if c in ("Row", "Unit") else "right",
                          no_wrap=True)
-        for cells in t2.table_cells(rows, factors, factor):
+        for cells in t2.table_cells(rows, factors, factor, compare):
             style = "red" if cells[-1] == "NO" else None
             t.add_row(*(cells[i] for i in index), style=style)
         console.print(t)
+    if not compare:
+        console.print(t2.OTHER_AIRCRAFT_NOTE, highlight=False)

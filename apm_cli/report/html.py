@@ -19,6 +19,7 @@ table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em 0; }
 th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
 th { background: #f0f0f0; } td.l, th.l { text-align: left; }
 tr.fail td { background: #fde2e2; } tr.ref td { color: #555; font-style: italic; }
+p.failed { background: #fff3cd; padding: 4px; }
 figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { font-size: 0.9em; color: #444; }
 ul.notes { font-size: 0.9em; color: #444; }
@@ -93,14 +94,17 @@ def page(case, table2: dict, time_rows, rate_rows, figures, crossover, truth_row
         + f". Paper table: <code>{escape(_paper_table_name(table2['paper_table']))}</code>.</p>",
         "<h2>Table 2: errors of the models and outputs</h2>",
     ]
+    parts += [f'<p class="failed">{_text(line)}</p>' for line in t2.failed_lines(table2)]
+    compare = table2.get("same_aircraft", True)
     for key, title in t2.SETS:
         rows = table2.get(key)
         if not rows:
             continue
-        cells = t2.table_cells(rows, factors)
+        cells = t2.table_cells(rows, factors, compare=compare)
         classes = ["fail" if c[-1] == "NO" else "" for c in cells]
         parts += [f"<h3>{escape(title)}</h3>", _table(t2.COLUMNS, cells, classes)]
-    parts.append('<ul class="notes">' + "".join(f"<li>{_text(n)}</li>" for n in t2.NOTES)
+    notes = t2.NOTES if compare else (t2.OTHER_AIRCRAFT_NOTE, *t2.NOTES)
+    parts.append('<ul class="notes">' + "".join(f"<li>{_text(n)}</li>" for n in notes)
                  + "</ul>")
     header = [h for _, h, _ in analysis.ERROR_COLUMNS]
     xs = ", ".join(f"{k} {v:,.0f} ft" for k, v in crossover.items())

@@ -254,10 +254,37 @@ COLUMNS = ("Row", "MSE (ours)", "Unit", "N", "Interval (ours)", "MSE (paper)", "
            "Ratio ours/paper", "Allowed", "Within")
 
 
+def same_aircraft(case, table2_path: Path | None) -> bool:
+    """Whether Table 2's numbers are this aircraft's: a table the user gave is taken to
+    be; the bundled one is the paper's B737-400 (Table 1: wing area and MTOW within 5 %)."""
+    from ..resources import paper_file
+
+    bundled = paper_file("table2.yaml")
+    if table2_path is not None and Path(table2_path).resolve() != bundled.resolve():
+        return True
+    t1 = load_yaml(paper_file("table1.yaml"), "paper table")["aircraft"]
+    a = case.aircraft
+    return (abs(a.wing_area_m2 / t1["wing_area_m2"] - 1) < 0.05
+            and abs(a.mtow_kg / t1["mtow_kg"] - 1) < 0.05)
+
+
+OTHER_AIRCRAFT_NOTE = (
+    "The paper's Table 2 is the Boeing 737-400's: for this aircraft the ratios are for "
+    "orientation only, not a pass or fail ('-' under Within); `apm report --table2 FILE` "
+    "compares with this aircraft's own numbers.")
+
+
+def failed_lines(table2: dict) -> list[str]:
+    """One line per column that could not be reported (a failed or stale baseline)."""
+    return [f"{Run.TITLES.get(label, label)}: failed, not shown: {why}"
+            for label, why in (table2.get("failed") or {}).items()]
+
+
 def table_cells(rows: list[dict], factors: dict[str, float],
-                factor: float = 1.0) -> list[list[str]]:
+                factor: float = 1.0, compare: bool = True) -> list[list[str]]:
     """One list of display strings per row, in the order of ``COLUMNS``; ``Allowed``
-    is the row's factor in ``factors``, else ``factor`` (what the check applies)."""
+    is the row's factor in ``factors``, else ``factor`` (what the check applies);
+    ``compare`` off (another aircraft than the table's): ``-`` under Within."""
     cells = []
     for r in rows:
         allowed = float(factors.get(r["name"], factor))
@@ -266,7 +293,7 @@ def table_cells(rows: list[dict], factors: dict[str, float],
             (fmt_interval(r["interval"]) + ("" if r["interval_unit"] in ("1", "") else
                                              f" {r['interval_unit']}")), fmt(r["paper_mse"]),
             str(r.get("paper_n") or "-"), fmt(r["ratio"], ".3g"), fmt(allowed, "g"),
-            "yes" if r["ratio"] <= allowed else "NO",
+            "-" if not compare else "yes" if r["ratio"] <= allowed else "NO",
         ])
     return cells
 
@@ -314,13 +341,16 @@ NOTES = (
 
 def markdown(table2: dict) -> str:
     factors = table2.get("factors", {})
+    compare = table2.get("same_aircraft", True)
     parts = [f"# Table 2: {table2['case']}", "",
              f"Paper table: `{table2['paper_table']}`", ""]
+    parts += [f"**{line}**\n" for line in failed_lines(table2)]
     for key, title in SETS:
         rows = table2.get(key)
         if not rows:
             continue
-        parts += [f"## {title}", "", markdown_table(COLUMNS, table_cells(rows, factors)),
-                  ""]
-    parts += ["## Notes", ""] + [f"- {n}" for n in NOTES] + [""]
+        parts += [f"## {title}", "",
+                  markdown_table(COLUMNS, table_cells(rows, factors, compare=compare)), ""]
+    notes = NOTES if compare else (OTHER_AIRCRAFT_NOTE, *NOTES)
+    parts += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     return "\n".join(parts)

@@ -1,0 +1,194 @@
+"""What ``apm run`` says when it ends: the baseline's failure, implausible identification
+results, and the accuracy of each method (in-table, against the truth, scenarios).
+
+The paper method is the baseline: when it cannot be built for a case (a stage stops,
+or a trajectory cannot be completed) ``apm run`` records why in ``<out>/paper/failed.json``,
+says so in one yellow line and goes on; the report shows the column as failed with
+that reason. Plain functions over the artefacts; the CLI prints the lines.
+"""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+from . import artefacts as art
+from .errors import InputError
+
+FAILED = "failed.json"
+
+
+def record_failure(out: Path, stage: str, reason: str) -> None:
+    """``<out>/failed.json``: the stage of this method's pipeline that stopped, and why."""
+    art.write_json(Path(out) / FAILED, {"stage": stage, "reason": reason})
+
+
+def clear_failure(out: Path) -> None:
+    (Path(out) / FAILED).unlink(missing_ok=True)
+
+
+def recorded_failure(out: Path) -> str | None:
+    """The reason ``apm run`` recorded for this folder, or None."""
+    path = Path(out) / FAILED
+    if not path.is_file():
+        return None
+    try:
+        rec = art.read_json(path)
+        return f"{rec['stage']}: {rec['reason']}"
+    except (InputError, KeyError, TypeError, ValueError):
+        return None
+
+
+def prediction_failures(out: Path) -> list[str]:
+    """The trajectories a method's predict stages could not complete (their ``failures``)."""
+    found = []
+    for phase in ("climb", "descent"):
+        path = Path(out) / f"{phase}_errors.json"
+        if path.is_file():
+            try:
+                found += [f"predict-{phase}: {f}" for f in art.read_json(path).get("failures", [])]
+            except (InputError, ValueError):
+                pass
+    return found
+
+
+def baseline_failure(out: Path) -> str | None:
+    """Why the paper method's build in ``out`` cannot be reported, or None."""
+    return recorded_failure(out) or ("; ".join(prediction_failures(out)) or None)
+
+
+def paper_failed(out: Path, rows: list[dict], exc: Exception, on_stage=None) -> str:
+    """A paper-method stage stopped: record why (the report's column), report its row
+    through ``on_stage``; ``rows`` are the rows reported so far."""
+    from .run import STAGES
+
+    done = {r["stage"] for r in rows if r.get("method") == "paper"}
+    stage = next((s.name for s in STAGES if s.name not in done), STAGES[-1].name)
+    reason = " ".join(str(exc).split())
+    record_failure(out, stage, reason)
+    row = {"stage": stage, "method": "paper", "out": str(out), "status": "failed",
+           "reason": "stopped (below)", "wall_time_s": 0.0, "warnings": []}
+    if on_stage is not None:
+        on_stage(row)
+    return f"{stage}: {reason}"
+
+
+def after_method(method: str, out: Path, strict: bool) -> dict[str, str]:
+    """After a method's stages ran: ``{method: why}`` when the baseline's trajectories
+    could not all be completed (an error with ``strict``)."""
+    from .predict import PredictionError
+
+    clear_failure(out)
+    failed = prediction_failures(out) if method == "paper" else []
+    if failed and strict:
+        raise PredictionError(f"--strict: the paper method (the baseline) failed: "
+                              f"{'; '.join(failed)}")
+    return {method: "; ".join(failed)} if failed else {}
+
+
+def failure_line(method: str, why: str) -> str:
+    return (f"the {method} method (the baseline) failed: {why}; the report shows its column "
+            "as failed (apm run --strict makes this an error)")
+
+
+# Identification results that are numbers but not physics: a part pinned at its bound.
+def identification_warnings(out: Path) -> list[str]:
+    """A thrust-correction knot or an idle value of ``identification.json`` at its bound."""
+    path = Path(out) / "identification.json"
+    if not path.is_file():
+        return []
+    try:
+        ident = art.read_json(path)
+    except (InputError, ValueError):
+        return []
+    warnings = []
+    idle = ident.get("idle") or {}
+    lo, hi = idle.get("bounds") or (0.0, 1.0)
+    values = ident.get("idle_values") or []
+    if idle.get("fixed") is None and values:
+        pinned = [v for v in values if v <= lo + 1e-4 or v >= hi - 1e-4]
+        if pinned:
+            zero = " (no thrust at all in the descents)" if min(pinned) <= lo + 1e-4 else ""
+            warnings.append(
+                f"identification: idle fraction {pinned[0]:.4f} is at its bound "
+                f"[{lo:g}, {hi:g}]{zero}: implausible; the scaled reference thrust or the "
+                "descent tables are the likely cause (engines.scaling, docs/data.md), or set "
+                "identification.idle_prior (docs/identification.md)")
+    corr = ident.get("thrust_correction") or {}
+    clo, chi = corr.get("bounds") or (0.0, 1e9)
+    knots = [(h, v) for h, v in zip(corr.get("knots_ft", []), corr.get("values", []),
+                                    strict=False) if v <= clo * 1.001 or v >= chi * 0.999]
+    if knots:
+        h, v = knots[0]
+        warnings.append(
+            f"identification: thrust correction {v:.3f} at {h:,.0f} ft is at its bound "
+            f"[{clo:g}, {chi:g}]: the scaled reference-engine thrust is far from these "
+            "engines'; check engines.takeoff_thrust_lbf / max_climb_thrust_lbf and "
+            "engines.scaling (docs/data.md)")
+    return warnings
+
+
+def _pct(stats: dict | None) -> str:
+    if not stats or stats.get("mape_pct") is None:
+        return "-"
+    worst = max(abs(stats.get("min_pct") or 0.0), abs(stats.get("max_pct") or 0.0))
+    return f"{stats['mape_pct']:.3g} % (max {worst:.3g} %)"
+
+
+def _method_lines(label: str, out: Path, failure: str | None) -> list[str]:
+    if failure is not None:
+        return [f"  {label:10s}failed: {failure}"]
+    parts = []
+    for phase in ("climb", "descent"):
+        try:
+            errors = art.read_json(out / f"{phase}_errors.json")["errors"]
+        except (InputError, KeyError, ValueError):
+            return [f"  {label:10s}not built"]
+        parts.append(f"{phase} {_pct(errors['time'].get('all'))}")
+        fuel = (errors.get("fuel") or {}).get("all")
+        if fuel and fuel.get("mape_pct") is not None:
+            parts[-1] += f", fuel {fuel['mape_pct']:.3g} %"
+    return [f"  {label:10s}" + "; ".join(parts)]
+
+
+def _scenario_lines(label: str, out: Path) -> list[str]:
+    path = out / "scenarios" / "summary.json"
+    if not path.is_file():
+        return []
+    try:
+        entries = art.read_json(path).get("scenarios", [])
+    except (InputError, ValueError):
+        return []
+    lines = []
+    for e in entries:
+        stats = e.get("stats") or {}
+        what = (f"time MAPE {_pct(stats)}" if stats.get("mape_pct") is not None
+                else "no reference table")
+        lines.append(f"  {label:10s}{e.get('phase', '')} {e.get('scenario', '?')}: {what}")
+    return lines
+
+
+def accuracy_lines(out: Path, methods: tuple[str, ...], truth_rows: list[dict] | None = None,
+                   failures: dict[str, str] | None = None) -> list[str]:
+    """The closing summary of ``apm run``: time errors against the tables per method,
+    the parts against the truth where the case has one, the scenarios."""
+    from .run import method_out
+
+    failures = failures or {}
+    lines = ["accuracy, time against the tables (MAPE, max |error|):"]
+    for m in methods:
+        lines += _method_lines(m, method_out(out, m), failures.get(m))
+    if truth_rows:
+        lines.append("against the truth (RMS / max % error; idle fraction in points):")
+        for m in methods:
+            rows = [r for r in truth_rows if r.get("method") == m]
+            if rows:
+                lines.append(f"  {m:10s}" + "; ".join(
+                    f"{r['quantity']} {r['rms_pct']:.2f}/{r['max_pct']:.2f}" for r in rows))
+    scen = [line for m in methods if m not in failures
+            for line in _scenario_lines(m, method_out(out, m))]
+    if scen:
+        lines += ["scenarios (time against their reference tables):", *scen]
+    # 80 columns: a long line goes on under its method's column
+    return [w for line in lines
+            for w in textwrap.wrap(line, 79, subsequent_indent=" " * 12) or [""]]
