@@ -20,8 +20,9 @@ from .models.thrust_temperature import DEFAULT_CORNER_K, DEFAULT_LAPSE_PER_K
 from .schedule import SpeedSchedule
 
 METHODS = ("paper", "improved")
-SCALINGS = ("takeoff", "reference_point", "interpolated")
-DRAG_MODELS = ("ccdrdp", "scdp", "ccdp")
+SCALINGS = ("takeoff", "max_climb", "reference_point", "interpolated")
+DRAG_MODELS = ("ccdrdp", "scdp", "ccdp")  # fit-drag's forms of the paper (Eqs. 13, 5, 8)
+POLAR_CHOICES = (*DRAG_MODELS, "physical")  # drag.model: also the identification's polar
 THROTTLES = ("fitted", "fixed")
 TABLE2_ROWS = ("T", "C_D", "h_climb", "V_climb", "h_descent", "V_descent", "time_to_climb",
                "time_to_descent", "dhdt_climb", "dhdt_descent")
@@ -49,21 +50,29 @@ class Aircraft:
     sweep_deg: float | None = None
     thickness_to_chord: float | None = None
     mzfw_kg: float | None = None
+    # Keys left out and given WAVE_DEFAULTS (said in derive-drag's warnings).
+    assumed: tuple[str, ...] = ()
+
+
+# A typical transport wing (the bundled B737-400 and A320: 25 deg, t/c 0.129 and ~0.11):
+# they place the wave drag's onset M_crit(C_L) only; its size, c_wave, is fitted.
+WAVE_DEFAULTS = {"sweep_deg": 25.0, "thickness_to_chord": 0.11}
 
 
 @dataclass(frozen=True)
 class Engines:
     """The case's engines and how the reference-engine model scales to them.
 
-    ``scaling`` combines (a) the take-off-thrust ratio and (b) the ratio at the
-    reference point: ``takeoff`` uses (a) everywhere, ``reference_point`` uses
-    (b) everywhere, ``interpolated`` goes linearly in altitude from (a) at sea
-    level to (b) at the reference altitude, and stays at (b) above it.
+    ``scaling`` combines (a) the sea-level ratio and (b) the ratio at the reference
+    point: ``takeoff`` uses (a) of the take-off thrusts everywhere, ``max_climb`` (a) of
+    the sea-level maximum climb thrusts (an engine with no take-off rating, BADA-type),
+    ``reference_point`` uses (b) everywhere, ``interpolated`` goes linearly in altitude
+    from (a) at sea level to (b) at the reference altitude, and stays at (b) above it.
     """
 
     name: str
     count: int
-    takeoff_thrust_lbf: float
+    takeoff_thrust_lbf: float | None
     reference_point_thrust_lbf: float
     reference_mach: float
     reference_altitude_ft: float
@@ -74,6 +83,17 @@ class Engines:
     # Climb rating at an ISA deviation (models/thrust_temperature.py, BADA 3's C_Tc4/C_Tc5).
     temperature_corner_k: float = DEFAULT_CORNER_K
     temperature_lapse_per_k: float = DEFAULT_LAPSE_PER_K
+    # Sea-level maximum climb thrust per engine, compared with the reference engine's at
+    # the climb schedule's sea-level Mach (``max_climb_mach``, from schedules.climb).
+    max_climb_thrust_lbf: float | None = None
+    max_climb_mach: float = 0.0
+
+    @property
+    def rated_thrust_lbf(self) -> float:
+        """The engine's rated thrust per engine (the fuel model's normaliser): take-off,
+        else sea-level maximum climb, else the reference point's."""
+        return (self.takeoff_thrust_lbf or self.max_climb_thrust_lbf
+                or self.reference_point_thrust_lbf)
 
 
 PHASES = ("climb", "descent")
@@ -409,8 +429,11 @@ class _Reader:
         kinds = kind if isinstance(kind, tuple) else (kind,)
         if float in kinds and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
+        names = " or ".join(k.__name__ for k in kinds)
+        if v is None:  # `~` or nothing after the colon: a template value left unfilled
+            self.problem(path, f"must be {names}; it is empty (~): fill it in")
+            return default
         if isinstance(v, bool) and bool not in kinds or not isinstance(v, kinds):
-            names = " or ".join(k.__name__ for k in kinds)
             self.problem(path, f"must be {names}, got {v!r} ({type(v).__name__})")
             return default
         if check is not None:
@@ -476,6 +499,14 @@ def _path(r: _Reader, d: dict, key: str, path: str, base: Path, required: bool) 
     if v is None:
         return None
     p = (base / v).resolve() if not Path(v).is_absolute() else Path(v)
+    if path == "data.thrust" and not p.exists():  # a bundled reference engine, by name
+        from .resources import bundled_table, table_names
+
+        p = bundled_table(v) or p
+        if not p.exists():
+            r.problem(path, f"file not found: {p}; or name a bundled reference-engine "
+                            f"table: {', '.join(table_names())}")
+            return p
     if required and not p.exists():
         r.problem(path, f"file not found: {p}")
     return p
@@ -569,8 +600,8 @@ def load_case(path: str | Path) -> Case:
     e = r.section(top.get("engines", _ABSENT), "engines",
                   {"name", "count", "takeoff_thrust_lbf", "reference_point_thrust_lbf",
                    "reference_point", "scaling", "reference_engine", "rating_breaks_ft",
-                   "temperature"},
-                  {"name", "count", "takeoff_thrust_lbf", "reference_engine"})
+                   "temperature", "max_climb_thrust_lbf"},
+                  {"name", "count", "reference_engine"})
     rp = r.section(e.get("reference_point"), "engines.reference_point",
                    {"mach", "altitude_ft"}, set())
     re_ = r.section(e.get("reference_engine", _ABSENT), "engines.reference_engine",
@@ -578,9 +609,18 @@ def load_case(path: str | Path) -> Case:
     scaling = r.value(e, "scaling", "engines.scaling", str, "takeoff", _one_of(SCALINGS))
     ref_thrust = r.value(e, "reference_point_thrust_lbf", "engines.reference_point_thrust_lbf",
                          float, None, _positive)
-    if scaling != "takeoff" and ref_thrust is None and "reference_point_thrust_lbf" not in e:
+    if scaling in ("reference_point", "interpolated") and ref_thrust is None \
+            and "reference_point_thrust_lbf" not in e:
         r.problem("engines.reference_point_thrust_lbf",
                   f"required when engines.scaling is {scaling!r}")
+    sea_level = {"takeoff": ("takeoff_thrust_lbf",), "max_climb": ("max_climb_thrust_lbf",),
+                 "interpolated": ("takeoff_thrust_lbf", "max_climb_thrust_lbf")}.get(scaling, ())
+    if sea_level and not any(k in e for k in sea_level):
+        r.problem(f"engines.{sea_level[0]}",
+                  f"required when engines.scaling is {scaling!r}"
+                  + ("; an engine with no take-off rating (BADA-type): give "
+                     "max_climb_thrust_lbf and scaling: max_climb" if scaling == "takeoff"
+                     else ""))
     breaks = e.get("rating_breaks_ft", [])
     if not (isinstance(breaks, list) and all(isinstance(b, int | float)
                                              and not isinstance(b, bool) and 0 < b < 60000
@@ -600,6 +640,8 @@ def load_case(path: str | Path) -> Case:
         count=r.value(e, "count", "engines.count", int, None, _between(1, 8)),
         takeoff_thrust_lbf=r.value(e, "takeoff_thrust_lbf", "engines.takeoff_thrust_lbf", float,
                                    None, _positive),
+        max_climb_thrust_lbf=r.value(e, "max_climb_thrust_lbf", "engines.max_climb_thrust_lbf",
+                                     float, None, _positive),
         reference_point_thrust_lbf=ref_thrust,
         reference_mach=r.value(rp, "mach", "engines.reference_point.mach", float, 0.8,
                                _between(0.0, 0.95)),
@@ -628,6 +670,8 @@ def load_case(path: str | Path) -> Case:
     descent_schedule = (
         _schedule(r, s.get("descent"), "schedules.descent") if "descent" in s else None
     )
+    if climb_schedule is not None:  # where the sea-level climb thrusts are compared
+        engines["max_climb_mach"] = float(climb_schedule.mach_number(0.0))
     data["training"] = _training(r, d.get("training"), base, data,
                                  {"climb": climb_schedule, "descent": descent_schedule})
 
@@ -636,7 +680,7 @@ def load_case(path: str | Path) -> Case:
     seed = r.value(g, "seed", "ga.seed", int, None, _non_negative)
 
     dr = r.section(top.get("drag"), "drag", {"model"}, set())
-    drag_model = r.value(dr, "model", "drag.model", str, "ccdrdp", _one_of(DRAG_MODELS))
+    drag_model = r.value(dr, "model", "drag.model", str, None, _one_of(POLAR_CHOICES))
 
     flags = {f: getattr(Improvements, f) for f in Improvements.__dataclass_fields__}
     im = r.section(top.get("improved"), "improved", set(flags), set())
@@ -647,12 +691,13 @@ def load_case(path: str | Path) -> Case:
         else:
             improvements[f] = r.value(im, f, f"improved.{f}", int, default, _between(0, 6))
     if method == "improved" and improvements["joint_identification"]:
-        for key in ("sweep_deg", "thickness_to_chord"):  # the physical polar's wave term
+        for key, value in WAVE_DEFAULTS.items():  # the physical polar's wave term, M_crit
             if isinstance(top.get("aircraft"), dict) and key not in a:
-                r.problem(f"aircraft.{key}", "required by improved.joint_identification (the "
-                                             "wave drag of the identified polar); add it or "
-                                             "switch the identification off")
+                aircraft[key] = value
+                aircraft["assumed"] = (*aircraft.get("assumed", ()), key)
 
+    if drag_model is None:  # the polar the identification makes, else Eq. 13
+        drag_model = "physical" if improvements["joint_identification"] else "ccdrdp"
     de = r.section(top.get("descent"), "descent", {"throttle", "throttle_fixed", "weight_kg"},
                    set())
     descent_weight_kg = r.value(de, "weight_kg", "descent.weight_kg", float, None, _positive)

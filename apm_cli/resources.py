@@ -4,7 +4,10 @@ so that they work the same from a clone, an editable or a regular install.
 - ``paper/table2.yaml``, ``paper/table1.yaml``, ``paper/coefficients.yaml``: the
   paper's tables and published coefficients;
 - ``ga/<name>.yaml``: the GA profiles, which a case (``ga.profile: fast``) or
-  ``--profile fast`` names without a path.
+  ``--profile fast`` names without a path;
+- ``engines/<name>.parquet``: reference-engine thrust tables, which ``data.thrust``
+  names without a path (``data.thrust: jt9d-7a``, the JT9D-7A-like climb table
+  that ``datasets/jt9d-7a/thrust.parquet`` also holds).
 """
 
 from __future__ import annotations
@@ -52,3 +55,16 @@ def resolve_profile(value: str | Path, base: Path | None = None) -> Path:
     if candidate.is_file():
         return candidate.resolve()
     return bundled_profile(value) or candidate
+
+
+def bundled_table(name: str) -> Path | None:
+    """The bundled reference-engine table called ``name`` (``jt9d-7a``), or None."""
+    stem = str(name)[:-8] if str(name).endswith(".parquet") else str(name)
+    if "/" in stem or "\\" in stem:
+        return None
+    p = data_path("engines", f"{stem}.parquet")
+    return p if p.is_file() else None
+
+
+def table_names() -> list[str]:
+    return sorted(p.stem for p in data_path("engines").glob("*.parquet"))

@@ -200,6 +200,7 @@ def run_case(case: Case, out: Path, settings, methods: tuple[str, ...] = RUN_MET
         if on_stage is not None:
             on_stage(row)
 
+    summary.check_inputs(case, methods)  # every table, before the first stage runs
     for method in methods:
         m_case = dataclasses.replace(case, method=method)
         m_out = method_out(out, method)

@@ -311,7 +311,8 @@ def derive_drag(case: Case, out: Path, allow_dropped: bool = False) -> dict:
         for i in np.flatnonzero(~keep)
     ]
     n_total = int(keep.size)
-    hint = altitude_fit_hint(case, out, table) if dropped else None
+    hint = (altitude_fit_hint(case, out, table)
+            or thr.scaling_hint(case.engines, thrust, dropped, n_total)) if dropped else None
     if len(dropped) > MAX_DROPPED_FRACTION * n_total and not allow_dropped:
         first = dropped[0]
         raise InputError(
@@ -327,6 +328,9 @@ def derive_drag(case: Case, out: Path, allow_dropped: bool = False) -> dict:
                          f"(first: {first['weight_kg']:.0f} kg, {first['altitude_ft']:.0f} ft: "
                          f"{first['reason'][:160]}); check the fitted models and the table")
     warnings = missing_column_warnings(case, "climb", table, case.data.climb)
+    warnings += [f"aircraft.{k} not given: the identified polar's wave term uses "
+                 f"{getattr(case.aircraft, k):g} (a typical transport wing, docs/data.md)"
+                 for k in case.aircraft.assumed if case.uses("joint_identification")]
     if hint:
         warnings.append(f"derive-drag: {len(dropped)} of {n_total} points dropped: {hint}")
     meta = {"stage": "derive-drag", "method": case.method, "dropped": dropped,
@@ -509,7 +513,15 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
                       "bound_warnings": fitting.pinned_warnings(dragm.SCDP_NAMES, res, "drag")}
     summary_fits["scdp"] = {**met, "unit": "-", **_ga_summary(None, res)}
     results["scdp"] = res
-    selected = "physical" if case.uses("joint_identification") else case.drag_model
+    # drag.model physical is the identification's; the paper method has only Eq. 13's forms
+    selected = "physical" if case.uses("joint_identification") else (
+        "ccdrdp" if case.drag_model == "physical" else case.drag_model)
+    replaced = ([] if selected == case.drag_model or case.method != "improved" else
+                [f"drag.model {case.drag_model}: the predictions use the joint "
+                 "identification's polar (drag.model: physical); Eq. 13's forms need "
+                 "improved.joint_identification: false"] if selected == "physical" else
+                ["drag.model physical needs improved.joint_identification: the predictions "
+                 "use ccdrdp (Eq. 13)"])
     record = {"stage": "fit-drag", "method": case.method, "selected": selected,
               "objective": ("MSE of the rate of climb each polar implies (weighted C_D)"
                             if case.uses("rate_weighted_polar") else "MSE of C_D"),
@@ -527,7 +539,7 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     art.write_parquet(out / "drag_fit.parquet", fig)
     _write_history(out, "drag", results)
     return {"stage": "fit-drag", "method": case.method, "selected": selected,
-            "fits": summary_fits, "warnings": bound_warnings(*polars.values())}
+            "fits": summary_fits, "warnings": replaced + bound_warnings(*polars.values())}
 
 
 def polar_weights(case: Case, cols: dict) -> np.ndarray:
@@ -557,7 +569,7 @@ def fuel_climb_intervals(case: Case, model: predict.ClimbModel, table,
     APM cannot climb are left out (listed in ``dropped``). ``design_fn`` has the
     signature of :func:`fuelm.climb_fuel_design` (other forms: bench/fuel_forms.py).
     """
-    n_eng, f_to = case.engines.count, float(lbf_to_n(case.engines.takeoff_thrust_lbf))
+    n_eng, f_to = case.engines.count, float(lbf_to_n(case.engines.rated_thrust_lbf))
     X, y, dt_all, meta, dropped = [], [], [], {"weight_kg": [], "altitude_ft": []}, []
     mass_all = mass_along_climb(case, table)
     for w in np.unique(table["weight_kg"]):
@@ -651,7 +663,7 @@ def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
     record = {
         "stage": "fit-fuel", "model": "fuel", "method": case.method,
         "engine_count": n_eng,
-        "takeoff_thrust_n": float(lbf_to_n(case.engines.takeoff_thrust_lbf)),
+        "takeoff_thrust_n": float(lbf_to_n(case.engines.rated_thrust_lbf)),
         "normalisation": fuelm.NORMALISATION,
         "fitted_to": "interval-mean fuel flow (fuel_{i+1} - fuel_i) / (t_{i+1} - t_i) of every "
                      "climb weight, against the time-weighted mean of the design along the "

@@ -42,7 +42,8 @@ ga:
   seed: 2026
 
 drag:
-  model: ccdrdp                      # ccdrdp (Eq. 13) | scdp (Eq. 5) | ccdp (Eq. 8)
+  model: physical                    # physical (the joint identification's; the paper
+                                     # method: ccdrdp) | ccdrdp (Eq. 13) | scdp (Eq. 5) | ccdp (Eq. 8)
 
 descent:
   throttle: fitted                   # fitted (GA, beta_t linear in h) | fixed

@@ -35,15 +35,17 @@ def write_csv(parquet: Path, csv: Path, columns: tuple[str, ...]) -> None:
     np.savetxt(csv, data, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
 
 
-def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None) -> Path:
+def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None,
+                joint: bool = True) -> Path:
     """``apm init`` templates filled as a user would: the B737-400 numbers of
-    configs/b737-400.yaml and the bundled tables written as CSV."""
+    configs/b737-400.yaml and the bundled tables written as CSV (the thrust table is
+    the template's bundled JT9D-7A, by name); ``joint`` off: without the identification."""
     paths = scaffold.init_case(name, folder)
     case_path = paths[0]
     doc = yaml.safe_load(case_path.read_text())
     ref = yaml.safe_load(CONFIG.read_text())
-    doc["aircraft"].update(wing_area_m2=ref["aircraft"]["wing_area_m2"],
-                           mtow_kg=ref["aircraft"]["mtow_kg"])
+    doc["aircraft"].update({k: ref["aircraft"][k] for k in
+                            ("wing_area_m2", "mtow_kg", "sweep_deg", "thickness_to_chord")})
     doc["engines"].update({k: ref["engines"][k] for k in
                            ("name", "count", "takeoff_thrust_lbf", "rating_breaks_ft",
                             "reference_engine")})
@@ -52,6 +54,7 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None)
     doc["report"] = ref["report"]
     if profile is not None:
         doc["ga"]["profile"] = profile
+    doc["improved"]["joint_identification"] = joint
     case_path.write_text(yaml.safe_dump(doc, sort_keys=False))
     for kind, filename in scaffold.TABLE_FILES.items():
         write_csv(TABLES[kind], folder / filename, scaffold.template_columns(kind))
@@ -77,14 +80,16 @@ def test_init_writes_templates_that_name_every_empty_key(tmp_path):
         "weight_kg,altitude_ft,time_min,tas_kt,roc_ft_min,fuel_kg\n"
     run = runner.invoke(app, ["run", "--config", str(case)])
     assert run.exit_code == 2
-    assert f"{case}: aircraft.wing_area_m2: must be float, got None (NoneType)" in run.stderr
+    assert f"{case}: aircraft.wing_area_m2: must be float; it is empty (~): fill it in" \
+        in run.stderr
     assert "Traceback" not in run.output
     again = runner.invoke(app, ["init", "my-b737", "--dir", str(tmp_path / "c")])
     assert again.exit_code == 2 and "exists" in again.stderr
 
 
 def test_run_builds_then_skips_what_is_unchanged(tmp_path):
-    case = filled_case(tmp_path / "case", profile=str(light_profile(tmp_path)))
+    # Without the identification: the climb table without its rates below is then usable.
+    case = filled_case(tmp_path / "case", profile=str(light_profile(tmp_path)), joint=False)
     out = tmp_path / "out"
     args = ["run", "--config", str(case), "--out", str(out), "--method", "improved", "-q"]
 
@@ -150,7 +155,7 @@ def test_template_defaults_derive_drag_without_table_rates(tmp_path):
     """The template as ``apm init`` writes it (the fast GA profile, the default [-1, 1]
     bounds: no models section) and a climb table without roc_ft_min: the altitude
     GA reaches the least-squares optimum, so derive-drag keeps the climb (~20 s)."""
-    case = filled_case(tmp_path / "case")
+    case = filled_case(tmp_path / "case", joint=False)  # the identification needs the rates
     doc = yaml.safe_load(case.read_text())
     del doc["models"]
     case.write_text(yaml.safe_dump(doc, sort_keys=False))

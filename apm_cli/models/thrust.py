@@ -104,7 +104,7 @@ class ThrustModel:
     def ratio(self, altitude_ft):
         """Engine scaling ratio (case engine / reference engine) at an altitude [ft]."""
         h = np.asarray(altitude_ft, dtype=float)
-        if self.scaling == "takeoff":
+        if self.scaling in ("takeoff", "max_climb"):
             return np.full_like(h, self.ratio_takeoff)
         if self.scaling == "reference_point":
             return np.full_like(h, self.ratio_reference)
@@ -154,8 +154,14 @@ class ThrustModel:
         return ThrustModel(**fields)
 
     def for_engines(self, engines: Engines) -> ThrustModel:
-        """Scale this reference-engine model to the case's engines (paper section 5)."""
-        ratio_takeoff = engines.takeoff_thrust_lbf / engines.reference_takeoff_thrust_lbf
+        """Scale this reference-engine model to the case's engines (paper section 5). The
+        sea-level ratio is of the take-off thrusts, or (``max_climb``, or no take-off
+        thrust given) of the maximum climb thrusts at the climb's sea-level Mach."""
+        if engines.scaling == "max_climb" or engines.takeoff_thrust_lbf is None:
+            ratio_takeoff = (engines.max_climb_thrust_lbf or engines.rated_thrust_lbf) / float(
+                self.reference_thrust_lbf(engines.max_climb_mach, 0.0, True))
+        else:
+            ratio_takeoff = engines.takeoff_thrust_lbf / engines.reference_takeoff_thrust_lbf
         ref = float(
             self.reference_thrust_lbf(engines.reference_mach, engines.reference_altitude_ft, True)
         )
@@ -178,8 +184,35 @@ class ThrustModel:
             "engine_count": self.engine_count,
             "how": {
                 "takeoff": "ratio of sea-level static take-off thrusts, at every altitude",
+                "max_climb": "ratio of sea-level maximum climb thrusts (the reference "
+                "engine's Eq. (4) at the climb schedule's sea-level Mach), at every altitude",
                 "reference_point": "ratio of thrusts at the reference point, at every altitude",
                 "interpolated": "linear in altitude from the take-off ratio at sea level to the "
                 "reference-point ratio at the reference altitude, constant above",
             }[self.scaling],
         }
+
+
+SCALING_HINT_FRACTION = 0.1  # more dropped climb points than this: point at the thrust
+
+
+def scaling_hint(engines: Engines, model: ThrustModel, dropped: list[dict],
+                 n_total: int) -> str | None:
+    """Why many climb points drop when the altitude fit is not the cause: Eq. (1) sees
+    only T - D, so a scaled reference thrust far from these engines' gives C_D < 0 (too
+    much thrust) or no climb (too little). None below ``SCALING_HINT_FRACTION``."""
+    if len(dropped) <= SCALING_HINT_FRACTION * n_total:
+        return None
+    negative = sum("C_D=-" in d["reason"] for d in dropped)
+    how = ("too much thrust (C_D < 0 at "
+           f"{negative} of them)" if negative >= len(dropped) / 2 else "too little thrust")
+    given = (f"takeoff_thrust_lbf {engines.takeoff_thrust_lbf:g}"
+             if engines.scaling in ("takeoff", "interpolated") and engines.takeoff_thrust_lbf
+             else f"max_climb_thrust_lbf {engines.max_climb_thrust_lbf:g}"
+             if engines.max_climb_thrust_lbf else
+             f"reference_point_thrust_lbf {engines.reference_point_thrust_lbf:g}")
+    return (f"the likely cause is the thrust scaling: {how} for these engines from the "
+            f"reference engine scaled by {model.ratio_takeoff:.3g} (engines.scaling "
+            f"{engines.scaling}, {given}); an engine with only a maximum climb rating "
+            "(BADA-type) needs scaling: max_climb with max_climb_thrust_lbf, or a reference "
+            "point (docs/data.md)")
