@@ -22,7 +22,7 @@ import typer.core
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
+from .console_tables import CompactTable as Table
 
 from . import __version__, lineage
 from .config import DRAG_MODELS, METHODS, load_case
@@ -56,7 +56,7 @@ def _console(stderr: bool = False) -> Console:
     return console if console.is_terminal else Console(stderr=stderr, width=_OFF_TERMINAL_WIDTH)
 
 
-_OFF_TERMINAL_WIDTH = 400
+_OFF_TERMINAL_WIDTH = 100  # what a log or CI shows; tables never cut a value (console_tables)
 out_console = _console()
 err_console = _console(stderr=True)
 
@@ -289,6 +289,11 @@ def _check_writable(out: Path) -> None:
         raise InputError(f"--out {out}: {existing} is not writable; choose a writable --out folder")
 
 
+def _short(x: float) -> str:
+    """A range end in at most 7 characters: 10,000 or 0.02126 (not 1e+04)."""
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.4g}"
+
+
 def _fmt(x, spec=".6g"):
     if x is None:
         return "-"
@@ -330,26 +335,23 @@ def _print_summary(summary: dict):
 
 def _print_fits(summary: dict):
     t = Table(title=_title(summary))
-    for col in ("model", "MSE", "unit", "RMSE", "max |err|", "N", "interval", "solver",
-                "GA gap"):
+    for col in ("model", "MSE", "unit", "max |err|", "N", "interval", "solver", "GA gap"):
         t.add_column(col, justify="right" if col not in ("model", "unit", "solver") else "left")
     negative_gap = False
+    solvers = {}  # a solver described at length: under the table (80 columns)
     for name, f in summary["fits"].items():
         iv = f.get("interval")
         gap = f.get("gap")
         negative_gap |= gap is not None and gap < 0
-        t.add_row(
-            name,
-            _fmt(f["mse"], ".4g"),
-            f.get("unit", ""),
-            _fmt(f["rmse"], ".4g"),
-            _fmt(f["max_abs_error"], ".4g"),
-            str(f["n"]),
-            f"{iv[0]:.5g}..{iv[1]:.5g}" if iv else "-",
-            str(f.get("solver", "")),
-            _fmt(gap, ".2e"),
-        )
+        solver = str(f.get("solver", ""))
+        if len(solver) > 16:
+            solvers[name], solver = solver, "(below)"
+        t.add_row(name, _fmt(f["mse"], ".4g"), f.get("unit", ""),
+                  _fmt(f["max_abs_error"], ".4g"), str(f["n"]),
+                  f"{_short(iv[0])}..{_short(iv[1])}" if iv else "-", solver, _fmt(gap, ".2e"))
     out_console.print(t)
+    for name, solver in solvers.items():
+        out_console.print(f"solver of {name}: {solver}", highlight=False)
     if negative_gap:
         out_console.print(_NEGATIVE_GAP_NOTE)
     if "selected" in summary:

@@ -615,7 +615,7 @@ def load_case(path: str | Path) -> Case:
                   f"required when engines.scaling is {scaling!r}")
     sea_level = {"takeoff": ("takeoff_thrust_lbf",), "max_climb": ("max_climb_thrust_lbf",),
                  "interpolated": ("takeoff_thrust_lbf", "max_climb_thrust_lbf")}.get(scaling, ())
-    if sea_level and not any(k in e for k in sea_level):
+    if sea_level and isinstance(top.get("engines"), dict) and not any(k in e for k in sea_level):
         r.problem(f"engines.{sea_level[0]}",
                   f"required when engines.scaling is {scaling!r}"
                   + ("; an engine with no take-off rating (BADA-type): give "

@@ -161,7 +161,8 @@ def test_bad_config_exits_2_with_one_line_per_problem(command, bad_case, tmp_pat
     assert result.exit_code == 2, result.output
     assert result.stderr.splitlines() == [
         f"{bad_case}: aircraft.wing_area_m2: must be > 0, got -3.5",
-        f"{bad_case}: engines.colour: unknown key; allowed here: count, name, rating_breaks_ft, "
+        f"{bad_case}: engines.colour: unknown key; allowed here: count, max_climb_thrust_lbf, "
+        "name, rating_breaks_ft, "
         "reference_engine, reference_point, reference_point_thrust_lbf, scaling, "
         "takeoff_thrust_lbf, temperature",
     ]

@@ -59,12 +59,13 @@ def test_predict_summary_off_a_terminal_has_full_values_and_units(build_copy):
     assert result.exit_code == 0, result.output
     assert "…" not in result.stdout
     assert "apm predict-climb (improved), polar physical" in result.stdout
-    rows = [line for line in result.stdout.splitlines() if line.startswith("│ time ")]
-    assert len(rows) == 3 and all("│ min " in r for r in rows), rows
+    rows = [line.split() for line in result.stdout.splitlines() if line.startswith("time ")]
+    assert len(rows) == 3 and all("min" in r for r in rows), rows
     summary = json.loads(invoke("predict-climb", "--config", config, "--out", out,
                                 "--json").stdout)
     mse = summary["errors"]["time"]["all"]["mse"]
-    assert f"│ {mse:.4g} │" in rows[0]
+    assert f"{mse:.4g}" in rows[0]
+    assert max(len(line) for line in result.stdout.splitlines()) <= 100  # a pipe: <= 100
 
 
 def test_derive_drag_prints_a_table_not_a_dict(build_copy):
@@ -72,7 +73,7 @@ def test_derive_drag_prints_a_table_not_a_dict(build_copy):
     result = invoke("derive-drag", "--config", config, "--out", out)
     assert result.exit_code == 0, result.output
     assert "apm derive-drag (improved)" in result.stdout
-    assert "{" not in result.stdout and "│ drag points " in result.stdout
+    assert "{" not in result.stdout and "\ndrag points " in result.stdout
 
 
 def test_fit_drag_title_names_the_method_and_a_negative_gap_is_explained(build_copy):
@@ -114,3 +115,29 @@ def test_fleet_scheduler_implies_dask_as_in_apm(monkeypatch):
     assert fleet.main(["x.yaml", "--scheduler", "tcp://h:8786", "-q"]) == 0
     assert seen == {"executor": "dask", "scheduler": "tcp://h:8786"}
     assert fleet.main(["x.yaml", "-q"]) == 0 and seen["executor"] == "local"
+
+
+@pytest.mark.parametrize("stage", ["fit-thrust", "fit-altitude", "fit-velocity", "fit-drag",
+                                   "derive-drag", "predict-climb", "predict-descent"])
+def test_summary_tables_fit_80_columns_without_cutting_a_value(build_copy, monkeypatch,
+                                                               stage):
+    """On an 80-column terminal every table line fits and no value is cut (issue 23: the
+    fit tables showed 0.001… and -10.7…); the values are the --json summary's."""
+    from rich.console import Console
+
+    from apm_cli import cli
+
+    config, out = build_copy
+    monkeypatch.setattr(cli, "out_console", Console(width=80, force_terminal=True,
+                                                    color_system=None, record=True))
+    # --force: the stages before this one rewrote the copy's artefacts
+    result = invoke(stage, "--config", config, "--out", out, "-q", "--force")
+    assert result.exit_code == 0, result.output
+    text = cli.out_console.export_text()
+    assert "…" not in text and text.strip()
+    assert max(len(line) for line in text.splitlines()) <= 80, text
+    summary = json.loads(invoke(stage, "--config", config, "--out", out, "-q", "--json",
+                                "--force").stdout)
+    for name, fit in summary.get("fits", {}).items():
+        row = next(line.split() for line in text.splitlines() if line.startswith(name + " "))
+        assert f"{fit['mse']:.4g}" in row and str(fit["n"]) in row, (name, row)

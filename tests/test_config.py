@@ -98,7 +98,8 @@ def test_the_copied_case_loads_and_applies_defaults(tmp_path, base):
                   ("models", DELETE), ("report", DELETE), ("method", DELETE))
     case = load_case(write(tmp_path, raw))
     assert case.method == "improved"
-    assert case.drag_model == "ccdrdp" and case.improvements.table_rates
+    # the bundled case has the joint identification on: its polar is the default
+    assert case.drag_model == "physical" and case.improvements.table_rates
     assert case.improvements.polar_altitude_degree == 3
     assert case.throttle == "fitted" and case.throttle_fixed == 0.1
     assert case.step_ft == 50.0
@@ -150,7 +151,7 @@ def test_default_ga_profile_when_none_is_given(tmp_path, base):
         ([("engines.count", 2.5)], "engines.count: must be int, got 2.5 (float)"),
         ([("engines.count", True)], "engines.count: must be int, got True (bool)"),
         ([("aircraft.name", 737)], "aircraft.name: must be str, got 737 (int)"),
-        ([("case", None)], "case: must be str, got None (NoneType)"),
+        ([("case", None)], "case: must be str; it is empty (~): fill it in"),
         ([("ga.seed", "2026")], "ga.seed: must be int, got '2026' (str)"),
         ([("data.thrust", 3)], "data.thrust: must be str, got 3 (int)"),
         ([("aircraft", [1, 2])], "aircraft: must be a mapping, got list"),
@@ -189,8 +190,9 @@ def test_default_ga_profile_when_none_is_given(tmp_path, base):
          "schedules.descent.transition_altitude_ft: must be between 0 and 20000, got -10"),
         ([("method", "fancy")], "method: must be one of paper, improved, got 'fancy'"),
         ([("engines.scaling", "linear")],
-         "engines.scaling: must be one of takeoff, reference_point, interpolated, got 'linear'"),
-        ([("drag.model", "cdp")], "drag.model: must be one of ccdrdp, scdp, ccdp, got 'cdp'"),
+         "engines.scaling: must be one of takeoff, max_climb, reference_point, interpolated, "
+         "got 'linear'"),
+        ([("drag.model", "cdp")], "drag.model: must be one of ccdrdp, scdp, ccdp, physical, got 'cdp'"),
         ([("descent.throttle_fixed", 1.5)],
          "descent.throttle_fixed: must be between 0.0 and 1.0, got 1.5"),
         ([("predict.step_ft", 0.5)], "predict.step_ft: must be between 1.0 and 1000.0, got 0.5"),
@@ -349,8 +351,10 @@ def test_truth_is_optional(tmp_path, base):
 @pytest.mark.parametrize("key", ["thrust", "climb", "descent", "truth"])
 def test_missing_data_file(tmp_path, base, key):
     problems = problems_of(tmp_path, mutated(base, (f"data.{key}", "missing.parquet")))
+    bundled = "; or name a bundled reference-engine table: jt9d-7a" if key == "thrust" else ""
     assert problems == [
         f"{tmp_path / 'x.yaml'}: data.{key}: file not found: {tmp_path / 'missing.parquet'}"
+        + bundled
     ]
 
 
@@ -374,17 +378,16 @@ def test_ga_profile_by_name_is_the_bundled_one(tmp_path, base, name):
 
 
 def test_optional_table1_fields(tmp_path, base):
-    """Optional without the joint identification; with it, the wave drag needs the sweep
-    and t/c (one message each)."""
+    """Optional without the joint identification; with it, the wave drag's sweep and t/c
+    take the documented typical values, recorded as assumed (derive-drag says so)."""
     raw = mutated(base)
     for key in ("sweep_deg", "thickness_to_chord", "mzfw_kg"):
         del raw["aircraft"][key]
     path = tmp_path / "x.yaml"
     path.write_text(yaml.safe_dump(raw))
-    with pytest.raises(ConfigError) as err:
-        load_case(path)
-    assert [m.split(": ", 2)[1] for m in str(err.value).splitlines()] == [
-        "aircraft.sweep_deg", "aircraft.thickness_to_chord"]
+    a = load_case(path).aircraft
+    assert (a.sweep_deg, a.thickness_to_chord) == (25.0, 0.11)
+    assert a.assumed == ("sweep_deg", "thickness_to_chord")
     raw["improved"]["joint_identification"] = False
     path.write_text(yaml.safe_dump(raw))
     a = load_case(path).aircraft
