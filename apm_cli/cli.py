@@ -21,7 +21,7 @@ import typer
 import typer.core
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from .console_tables import CompactTable as Table
 
 from . import __version__, lineage
@@ -109,7 +109,9 @@ ForceOpt = Annotated[
                  "(recorded in the outputs' manifest)."),
 ]
 StrictOpt = Annotated[
-    bool, typer.Option("--strict", help="Exit 1 if a trajectory cannot be completed.")
+    bool, typer.Option("--strict", help="A trajectory that cannot be completed is an error "
+                       "(exit 1) \\[default: a yellow line]; with --scenario an extrapolation "
+                       "is an error too (exit 2, bad input).")
 ]
 
 
@@ -207,7 +209,7 @@ class _Run:
         bar = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
-            MofNCompleteColumn(),
+            TextColumn("{task.completed:.0f} runs done"),  # no total known: not "0/?"
             TextColumn("{task.fields[info]}"),
             TimeElapsedColumn(),
             console=err_console,
@@ -513,8 +515,7 @@ ScenarioOpt = Annotated[
     Path | None,
     typer.Option("--scenario", dir_okay=False,
                  help="Scenario YAML: predict its scenarios of this phase into "
-                 "<out>/scenarios/ instead of the table (with --strict an extrapolation "
-                 "exits 2)."),
+                 "<out>/scenarios/ instead of the table."),
 ]
 
 
@@ -758,7 +759,7 @@ def run_cmd(
     force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
     allow_dropped: AllowDroppedOpt = False,
     strict: Annotated[bool, typer.Option(
-        "--strict", help="Exit 1 if the paper method (the baseline) fails [default: a "
+        "--strict", help="Exit 1 if the paper method (the baseline) fails \\[default: a "
         "yellow line, its report column marked failed, exit 0].")] = False,
 ):
     """Every stage and the report, skipping stages whose recorded input hashes are

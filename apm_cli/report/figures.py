@@ -122,7 +122,8 @@ def fig_thrust(improved: Run, paper: Run | None) -> Figure:
     r = improved.parquet("thrust_residuals.parquet")
     ref = _engine_label(improved.json("thrust.json").get("reference_engine",
                                                          "reference engine"), improved)
-    fig, (ax,) = _fig()
+    fig, (ax, ax_case) = _fig(DOUBLE, 2)
+    _case_engines_panel(ax_case, improved, runs)
     h_all = np.unique(r["altitude_ft"])
     shown = h_all[np.isclose(np.mod(h_all, 5000.0), 0.0)] if h_all.size > 10 else h_all
     colour = _colourbar(fig, ax, shown, "viridis", "Altitude [ft]")
@@ -137,9 +138,32 @@ def fig_thrust(improved: Run, paper: Run | None) -> Figure:
                     ls=STYLE[run.method]["ls"], lw=1.2)
     ax.set_xlabel("Mach number [-]")
     ax.set_ylabel(f"Thrust per engine, {ref} [lbf]")
-    ax.set_title(f"Fig. 1: {ref} thrust table and Eq. (4) model")
+    ax.set_title(f"Fig. 1: {ref} thrust table and Eq. (4) model", fontsize=10)
     _method_legend(ax, runs, "thrust table")
     return fig
+
+
+def _case_engines_panel(ax, improved: Run, runs: list[Run]) -> None:
+    """Fig. 1's right panel: the case's engines as the APM has them, per engine along the
+    climb (the scaled model, with the identification's correction where it has one)."""
+    rec = improved.json("thrust.json")
+    count = rec.get("scaling", {}).get("engine_count", 1)
+    engines = rec.get("engines") or "the case's engines"
+    name = engines.get("name", "the case's engines") if isinstance(engines, dict) else engines
+    for run in runs:
+        pts = run.parquet("drag_points.parquet")
+        o = np.argsort(pts["altitude_ft"])
+        st = STYLE[run.method]
+        ax.plot(pts["altitude_ft"][o], n_to_lbf(pts["thrust_n"][o]) / count, color=st["color"],
+                ls=st["ls"], lw=1.2, label=f"{run.method} method")
+    truth = improved.parquet("drag_points.parquet")
+    if "thrust_truth_n" in truth:
+        ax.plot(truth["altitude_ft"], n_to_lbf(truth["thrust_truth_n"]) / count, "k.", ms=3,
+                label="truth (generated tables)")
+    ax.set_xlabel("Altitude [ft]")
+    ax.set_ylabel("Maximum climb thrust per engine [lbf]")
+    ax.set_title(f"{_engine_label(str(name), improved)} along the climb", fontsize=10)
+    ax.legend(fontsize=8)
 
 
 # --- Figures 2 and 6: altitude models ------------------------------------------------------
@@ -529,8 +553,10 @@ def fig_fuel_distance(improved: Run, paper: Run | None) -> Figure | None:
 
 FIGURES = (
     FigureSpec("fig01_thrust.png", "Figure 1: thrust, table and model",
-               "Reference-engine thrust table (dots) and the fitted Eq. (4) (lines; solid "
-               "improved, dashed paper method), per altitude.", fig_thrust),
+               "Left: reference-engine thrust table (dots) and the fitted Eq. (4) (lines; "
+               "solid improved, dashed paper method), per altitude. Right: the case's engines "
+               "as each method scales them, along the climb (dots: the truth, where "
+               "known).", fig_thrust),
     FigureSpec("fig02_altitude_climb.png", "Figure 2: altitude vs time to climb",
                "Climb table (dots) and the altitude models (lines), per initial weight; dotted "
                "line: crossover altitude.", fig_altitude_climb),
