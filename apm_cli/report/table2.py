@@ -260,8 +260,8 @@ def same_aircraft(case, table2_path: Path | None) -> bool:
     from ..resources import paper_file
 
     bundled = paper_file("table2.yaml")
-    if table2_path is not None and Path(table2_path).resolve() != bundled.resolve():
-        return True
+    if table2_path is not None and Path(table2_path).read_bytes() != bundled.read_bytes():
+        return True  # (read already: load_paper_table checked the file)
     t1 = load_yaml(paper_file("table1.yaml"), "paper table")["aircraft"]
     a = case.aircraft
     return (abs(a.wing_area_m2 / t1["wing_area_m2"] - 1) < 0.05
