@@ -22,10 +22,10 @@ import typer.core
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-from .console_tables import CompactTable as Table
 
 from . import __version__, lineage
 from .config import DRAG_MODELS, METHODS, load_case
+from .console_tables import CompactTable as Table
 from .errors import ApmError, InputError, Terminated
 
 # Typer's help shows a "<bool>" type next to every flag (--json, --quiet, --help), which

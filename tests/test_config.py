@@ -192,7 +192,8 @@ def test_default_ga_profile_when_none_is_given(tmp_path, base):
         ([("engines.scaling", "linear")],
          "engines.scaling: must be one of takeoff, max_climb, reference_point, interpolated, "
          "got 'linear'"),
-        ([("drag.model", "cdp")], "drag.model: must be one of ccdrdp, scdp, ccdp, physical, got 'cdp'"),
+        ([("drag.model", "cdp")],
+         "drag.model: must be one of ccdrdp, scdp, ccdp, physical, got 'cdp'"),
         ([("descent.throttle_fixed", 1.5)],
          "descent.throttle_fixed: must be between 0.0 and 1.0, got 1.5"),
         ([("predict.step_ft", 0.5)], "predict.step_ft: must be between 1.0 and 1000.0, got 0.5"),
