@@ -91,7 +91,7 @@ def stale_reason(case: Case, out: Path, spec: StageSpec, expected: dict,
                  ledger: dict) -> str | None:
     """Why ``spec`` must run, or None when every recorded hash still matches."""
     if ledger.get(spec.name) != expected:
-        return "not run by apm run with these settings" if spec.name not in ledger \
+        return "first run in this folder" if spec.name not in ledger \
             else "method, GA settings or apm changed"
     for name in spec.records:
         prov = _provenance(out / name)
