@@ -349,7 +349,8 @@ def test_fit_thrust_table_summary_on_stdout(fitted, tmp_path):
     result = invoke("fit-thrust", "--config", case, "--out", tmp_path, "-q")
     assert result.exit_code == 0, result.output
     assert "apm fit-thrust" in result.stdout
-    assert re.search(r"│ thrust +│.*│ lbf\^2 +│.*│ 851 │", result.stdout), result.stdout
+    assert re.search(r"^thrust +\S+ lbf\^2 +\S+ 851 ", result.stdout, re.MULTILINE), \
+        result.stdout
     assert result.stderr == ""
 
 
