@@ -244,7 +244,7 @@ def test_missing_artefact_names_the_stage(tmp_path):
     assert not (tmp_path / "report").exists()
 
 
-def test_missing_paper_artefact_names_the_paper_method(built, tmp_path):
+def test_missing_paper_artefact_is_a_failed_column_naming_the_paper_method(built, tmp_path):
     _, case, out, _ = built
     paper = tmp_path / "paper"
     paper.mkdir()
@@ -252,8 +252,10 @@ def test_missing_paper_artefact_names_the_paper_method(built, tmp_path):
         if p.is_file():
             (tmp_path / p.name).write_bytes(p.read_bytes())
     shutil.copytree(out / ".apm", tmp_path / ".apm")  # the stages' manifests
-    with pytest.raises(InputError, match=r"paper.thrust\.json not found: .*--method paper"):
-        report.build(case, tmp_path)
+    # A broken baseline never blocks the report (issue 23): its column is marked failed,
+    # with the remedy the error names.
+    failed = report.build(case, tmp_path)["table2"]["failed"]
+    assert re.search(r"paper.thrust\.json not found: .*--method paper", failed["paper"]), failed
 
 
 def test_bad_table2_files_are_input_errors(built, tmp_path):
