@@ -55,6 +55,14 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None,
     if profile is not None:
         doc["ga"]["profile"] = profile
     doc["improved"]["joint_identification"] = joint
+    if joint:  # the manual's other descents under data.training, as the template says
+        doc["identification"] = ref["identification"]
+        doc["data"]["training"] = []
+        for entry in ref["data"]["training"]:
+            name = Path(entry["table"]).with_suffix(".csv").name
+            write_csv(CONFIG.parent / entry["table"], folder / name,
+                      scaffold.template_columns("descent"))
+            doc["data"]["training"].append({**entry, "table": name})
     case_path.write_text(yaml.safe_dump(doc, sort_keys=False))
     for kind, filename in scaffold.TABLE_FILES.items():
         write_csv(TABLES[kind], folder / filename, scaffold.template_columns(kind))
