@@ -516,12 +516,13 @@ def fit_drag(case: Case, out: Path, settings, progress=None) -> dict:
     # drag.model physical is the identification's; the paper method has only Eq. 13's forms
     selected = "physical" if case.uses("joint_identification") else (
         "ccdrdp" if case.drag_model == "physical" else case.drag_model)
-    replaced = ([] if selected == case.drag_model or case.method != "improved" else
-                [f"drag.model {case.drag_model}: the predictions use the joint "
-                 "identification's polar (drag.model: physical); Eq. 13's forms need "
-                 "improved.joint_identification: false"] if selected == "physical" else
-                ["drag.model physical needs improved.joint_identification: the predictions "
-                 "use ccdrdp (Eq. 13)"])
+    replaced = []  # never silently: a drag.model the predictions will not use is said
+    if case.method == "improved" and selected != case.drag_model:
+        replaced = [f"drag.model {case.drag_model}: the predictions use the joint "
+                    "identification's polar (drag.model: physical); Eq. 13's forms need "
+                    "improved.joint_identification: false" if selected == "physical" else
+                    "drag.model physical needs improved.joint_identification: the "
+                    "predictions use ccdrdp (Eq. 13)"]
     record = {"stage": "fit-drag", "method": case.method, "selected": selected,
               "objective": ("MSE of the rate of climb each polar implies (weighted C_D)"
                             if case.uses("rate_weighted_polar") else "MSE of C_D"),

@@ -133,3 +133,19 @@ def test_another_aircrafts_rows_are_not_marked_against_the_b737s(copied):
              "interval_unit": "lbf", "paper_mse": 1.0, "paper_n": 3, "ratio": 5.0}]
     assert t2.table_cells(rows, {})[0][-1] == "NO"
     assert t2.table_cells(rows, {}, compare=False)[0][-1] == "-"
+
+
+@pytest.mark.parametrize("joint,given,expected", [
+    (True, None, "physical"), (False, None, "ccdrdp"), (True, "physical", "physical"),
+    (True, "ccdrdp", "ccdrdp")])
+def test_drag_model_physical_is_accepted_and_the_default_with_the_identification(
+        tmp_path, joint, given, expected):
+    doc = yaml.safe_load(CONFIG.read_text())
+    doc["data"] = {k: str((CONFIG.parent / v).resolve()) for k, v in doc["data"].items()
+                   if k in ("thrust", "climb", "descent")}
+    doc["ga"]["profile"] = "fast"
+    doc["improved"]["joint_identification"] = joint
+    doc["drag"] = {} if given is None else {"model": given}
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert load_case(path).drag_model == expected
