@@ -4,7 +4,7 @@ the bundled ones (an Embraer 190 with a BADA-type engine: only a maximum climb r
 sweep or t/c given; climb and idle descents at two speeds and two masses), generated
 here with the open model behind the bundled tables (the [datasets] extra).
 
-Slow (about 5 minutes on 2 cores): the openap generation, a pip install and three
+Slow (about 2 minutes on 2 cores): the openap generation, a pip install and five
 `apm run`s.
 """
 

@@ -149,3 +149,24 @@ def test_drag_model_physical_is_accepted_and_the_default_with_the_identification
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(doc))
     assert load_case(path).drag_model == expected
+
+
+def test_an_engine_described_by_a_reference_point_only(tmp_path):
+    """No take-off rating and no sea-level figure: the reference point's thrust alone."""
+    doc = yaml.safe_load(CONFIG.read_text())
+    doc["data"] = {k: str((CONFIG.parent / v).resolve()) for k, v in doc["data"].items()
+                   if k in ("thrust", "climb", "descent")}
+    doc["ga"]["profile"] = "fast"
+    del doc["engines"]["takeoff_thrust_lbf"]
+    doc["engines"]["scaling"] = "reference_point"
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    eng = load_case(path).engines
+    assert eng.takeoff_thrust_lbf is None and eng.rated_thrust_lbf == 5040
+    model = ThrustModel(coef=np.array([1.0, -1.0, -0.8, 0.5, 0.4, 0.2]) * 0.45,
+                        scales={"thrust_lbf": 1e-5, "altitude_ft": 1e-5},
+                        mach_range=(0.0, 0.9), altitude_range_ft=(0.0, 45000.0),
+                        scaling="takeoff", ratio_takeoff=1.0, ratio_reference=1.0,
+                        reference_altitude_ft=35000.0, engine_count=1).for_engines(eng)
+    at_point = model.reference_thrust_lbf(0.8, 35000.0) * model.ratio(35000.0)
+    assert at_point == pytest.approx(5040.0, rel=1e-12)

@@ -212,7 +212,7 @@ def scaling_hint(engines: Engines, model: ThrustModel, dropped: list[dict],
              if engines.max_climb_thrust_lbf else
              f"reference_point_thrust_lbf {engines.reference_point_thrust_lbf:g}")
     return (f"the likely cause is the thrust scaling: {how} for these engines from the "
-            f"reference engine scaled by {model.ratio_takeoff:.3g} (engines.scaling "
-            f"{engines.scaling}, {given}); an engine with only a maximum climb rating "
-            "(BADA-type) needs scaling: max_climb with max_climb_thrust_lbf, or a reference "
-            "point (docs/data.md)")
+            f"reference engine scaled by {float(model.ratio(0.0)):.3g} at sea level "
+            f"(engines.scaling {engines.scaling}, {given}); an engine with only a maximum "
+            "climb rating (BADA-type) needs scaling: max_climb with max_climb_thrust_lbf, or "
+            "a reference point (docs/data.md)")
