@@ -24,12 +24,12 @@ import typer
 import typer.core
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from . import __version__, lineage
 from . import artefacts as art
 from .config import DRAG_MODELS, METHODS, load_case
+from .console_tables import CompactTable as Table
 from .errors import ApmError, InputError, Terminated, mend_streams
 
 # Typer's help shows a "<bool>" type next to every flag (--json, --quiet, --help), which
@@ -60,7 +60,7 @@ def _console(stderr: bool = False) -> Console:
     return console if console.is_terminal else Console(stderr=stderr, width=_OFF_TERMINAL_WIDTH)
 
 
-_OFF_TERMINAL_WIDTH = 400
+_OFF_TERMINAL_WIDTH = 100  # what a log or CI shows; tables never cut a value (console_tables)
 out_console = _console()
 err_console = _console(stderr=True)
 
@@ -113,7 +113,9 @@ ForceOpt = Annotated[
                  "(recorded in the outputs' manifest)."),
 ]
 StrictOpt = Annotated[
-    bool, typer.Option("--strict", help="Exit 1 if a trajectory cannot be completed.")
+    bool, typer.Option("--strict", help="A trajectory that cannot be completed is an error "
+                       "(exit 1) \\[default: a yellow line]; with --scenario an extrapolation "
+                       "is an error too (exit 2, bad input).")
 ]
 
 
@@ -149,6 +151,10 @@ class _Run:
 
     def __enter__(self):
         try:
+            if self.config == DEFAULT_CONFIG and not self.config.is_file():  # outside the repo
+                raise InputError("no --config given, and the repository's default "
+                                 f"{DEFAULT_CONFIG} is not here: give --config CASE.yaml "
+                                 "(apm init NAME writes one)")
             self.case = load_case(self.config)
             for note in self.case.notes:  # a removed flag, ignored: say so, go on
                 err_console.print(f"[yellow]warning: {escape(note)}[/yellow]",
@@ -205,7 +211,8 @@ class _Run:
         """A rich progress bar of GA runs on stderr, fed by the library's callback."""
         if self.quiet or not err_console.is_terminal:
             return None
-        bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                       TextColumn("{task.completed:.0f} runs done"),  # no total known: not 0/?
                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                        console=err_console, transient=True)
         self._bar = bar
@@ -287,6 +294,11 @@ def _check_writable(out: Path) -> None:
         raise InputError(f"--out {out}: {existing} is not writable; choose a writable --out folder")
 
 
+def _short(x: float) -> str:
+    """A range end in at most 7 characters: 10,000 or 0.02126 (not 1e+04)."""
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.4g}"
+
+
 def _fmt(x, spec=".6g"):
     if x is None:
         return "-"
@@ -328,19 +340,23 @@ def _print_summary(summary: dict):
 
 def _print_fits(summary: dict):
     t = Table(title=_title(summary))
-    for col in ("model", "MSE", "unit", "RMSE", "max |err|", "N", "interval", "solver",
-                "GA gap"):
+    for col in ("model", "MSE", "unit", "max |err|", "N", "interval", "solver", "GA gap"):
         t.add_column(col, justify="right" if col not in ("model", "unit", "solver") else "left")
     negative_gap = False
+    solvers = {}  # a solver described at length: under the table (80 columns)
     for name, f in summary["fits"].items():
         iv = f.get("interval")
         gap = f.get("gap")
         negative_gap |= gap is not None and gap < 0
-        t.add_row(name, _fmt(f["mse"], ".4g"), f.get("unit", ""), _fmt(f["rmse"], ".4g"),
+        solver = str(f.get("solver", ""))
+        if len(solver) > 16:
+            solvers[name], solver = solver, "(below)"
+        t.add_row(name, _fmt(f["mse"], ".4g"), f.get("unit", ""),
                   _fmt(f["max_abs_error"], ".4g"), str(f["n"]),
-                  f"{iv[0]:.5g}..{iv[1]:.5g}" if iv else "-", str(f.get("solver", "")),
-                  _fmt(gap, ".2e"))
+                  f"{_short(iv[0])}..{_short(iv[1])}" if iv else "-", solver, _fmt(gap, ".2e"))
     out_console.print(t)
+    for name, solver in solvers.items():
+        out_console.print(f"solver of {name}: {solver}", highlight=False)
     if negative_gap:
         out_console.print(_NEGATIVE_GAP_NOTE)
     if "selected" in summary:
@@ -505,8 +521,7 @@ ScenarioOpt = Annotated[
     Path | None,
     typer.Option("--scenario", dir_okay=False,
                  help="Scenario YAML: predict its scenarios of this phase into "
-                 "<out>/scenarios/ instead of the table (with --strict an extrapolation "
-                 "exits 2)."),
+                 "<out>/scenarios/ instead of the table."),
 ]
 
 
@@ -625,6 +640,9 @@ def report_build(
     result = report.build(r.case, r.out, table2)
     checked = r.method or r.case.method
     rows_key = t2.METHOD_SETS[checked][0]
+    if rows_key not in result["table2"] and "paper" in result["table2"].get("failed", {}):
+        raise InputError(f"{r.out / 'paper'}: the paper method's build failed: "
+                         f"{result['table2']['failed']['paper']}")
     if rows_key not in result["table2"]:
         raise InputError(f"{r.out / 'paper'}: no paper-method build to report; run "
                          f"apm run --config {r.case.path} --method paper")
@@ -682,31 +700,43 @@ RunMethodOpt = Annotated[
                  "OUT/paper) or both."),
 ]
 RunForceOpt = Annotated[bool, typer.Option("--force", help="Rerun every stage.")]
+StrictRunOpt = Annotated[bool, typer.Option(
+    "--strict", help="Exit 1 if the paper method (the baseline) fails \\[default: a yellow "
+    "line, its report column marked failed, exit 0].")]
 
 
 @_command("run", ga=True, own=("method", "force"), method=(RunMethodOpt, RunMethod.both),
           force=(RunForceOpt, False))
 def run_all(r: _Run, settings, method: RunMethod, force: bool,
-        allow_dropped: AllowDroppedOpt = False):
+        allow_dropped: AllowDroppedOpt = False, strict: StrictRunOpt = False):
     """Every stage and the report, skipping the stages that are up to date (their lineage
-    manifests match the case, their inputs and the GA settings)."""
-    from . import run
+    manifests match the case, their inputs and the GA settings); then the accuracy of each
+    method and the report's path."""
+    from . import run, summary
 
     methods = run.RUN_METHODS if method is RunMethod.both else (method.value,)
 
     def on_stage(row):
         if not r.as_json:
             err_console.print(f"{row['stage']:16s} {row['method']:9s} {row['status']:8s} "
-                              f"{row['reason']}", highlight=False, markup=False)
+                              f"{row['reason']}", highlight=False, markup=False,
+                              style="yellow" if row["status"] == "failed" else None)
         for w in row["warnings"]:
             err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
                               soft_wrap=True)
 
     result = run.run_case(r.case, r.out, settings, methods, force, on_stage,
-                          r.ga_progress("GA"), allow_dropped=allow_dropped)
+                          r.ga_progress("GA"), allow_dropped=allow_dropped, strict=strict)
+    for line in [summary.failure_line(m, why) for m, why in result["failures"].items()] \
+            + summary.identification_warnings(r.out):
+        err_console.print(f"[yellow]warning: {escape(line)}[/yellow]", highlight=False,
+                          soft_wrap=True)
     if r.as_json:
         typer.echo(json.dumps(result, indent=2, default=str))
     elif result["report"] is not None:
+        for line in summary.accuracy_lines(r.out, methods, result["report"]["truth"],
+                                           result["failures"]):
+            out_console.print(line, highlight=False, markup=False, soft_wrap=True)
         out_console.print(f"report: {result['report']['html']}")
     else:
         out_console.print(f"no report: it needs the improved method's build in {r.out}")

@@ -161,7 +161,8 @@ def test_bad_config_exits_2_with_one_line_per_problem(command, bad_case, tmp_pat
     assert result.exit_code == 2, result.output
     assert result.stderr.splitlines() == [
         f"{bad_case}: aircraft.wing_area_m2: must be > 0, got -3.5",
-        f"{bad_case}: engines.colour: unknown key; allowed here: count, name, rating_breaks_ft, "
+        f"{bad_case}: engines.colour: unknown key; allowed here: count, max_climb_thrust_lbf, "
+        "name, rating_breaks_ft, "
         "reference_engine, reference_point, reference_point_thrust_lbf, scaling, "
         "takeoff_thrust_lbf, temperature",
     ]
@@ -348,7 +349,8 @@ def test_fit_thrust_table_summary_on_stdout(fitted, tmp_path):
     result = invoke("fit-thrust", "--config", case, "--out", tmp_path, "-q")
     assert result.exit_code == 0, result.output
     assert "apm fit-thrust" in result.stdout
-    assert re.search(r"│ thrust +│.*│ lbf\^2 +│.*│ 851 │", result.stdout), result.stdout
+    assert re.search(r"^thrust +\S+ lbf\^2 +\S+ 851 ", result.stdout, re.MULTILINE), \
+        result.stdout
     assert result.stderr == ""
 
 

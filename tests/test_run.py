@@ -35,9 +35,12 @@ def write_csv(parquet: Path, csv: Path, columns: tuple[str, ...]) -> None:
     np.savetxt(csv, data, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
 
 
-def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None) -> Path:
+def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None,
+                training: bool = True) -> Path:
     """``apm init`` templates filled as a user would: the B737-400 numbers of
-    configs/b737-400.yaml and the bundled tables written as CSV."""
+    configs/b737-400.yaml and the bundled tables written as CSV (the thrust table is
+    the template's bundled JT9D-7A, by name); ``training``: with the manual's other descents
+    under data.training, as the template recommends."""
     paths = scaffold.init_case(name, folder)
     case_path = paths[0]
     doc = yaml.safe_load(case_path.read_text())
@@ -54,6 +57,14 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None)
     doc["identification"] = ref["identification"]
     if profile is not None:
         doc["ga"]["profile"] = profile
+    if training:  # the manual's other descents under data.training, as the template says
+        doc["identification"] = ref["identification"]
+        doc["data"]["training"] = []
+        for entry in ref["data"]["training"]:
+            name = Path(entry["table"]).with_suffix(".csv").name
+            write_csv(CONFIG.parent / entry["table"], folder / name,
+                      scaffold.template_columns("descent"))
+            doc["data"]["training"].append({**entry, "table": name})
     case_path.write_text(yaml.safe_dump(doc, sort_keys=False))
     for kind, filename in scaffold.TABLE_FILES.items():
         write_csv(TABLES[kind], folder / filename, scaffold.template_columns(kind))
@@ -79,14 +90,15 @@ def test_init_writes_templates_that_name_every_empty_key(tmp_path):
         "weight_kg,altitude_ft,time_min,tas_kt,roc_ft_min,fuel_kg\n"
     run = runner.invoke(app, ["run", "--config", str(case)])
     assert run.exit_code == 2
-    assert f"{case}: aircraft.wing_area_m2: must be float, got None (NoneType)" in run.stderr
+    assert f"{case}: aircraft.wing_area_m2: must be float; it is empty (~): fill it in" \
+        in run.stderr
     assert "Traceback" not in run.output
     again = runner.invoke(app, ["init", "my-b737", "--dir", str(tmp_path / "c")])
     assert again.exit_code == 2 and "exists" in again.stderr
 
 
 def test_run_builds_then_skips_what_is_unchanged(tmp_path):
-    case = filled_case(tmp_path / "case", profile=str(light_profile(tmp_path)))
+    case = filled_case(tmp_path / "case", profile=str(light_profile(tmp_path)), training=False)
     out = tmp_path / "out"
     args = ["run", "--config", str(case), "--out", str(out), "--method", "improved", "-q"]
 
@@ -142,7 +154,7 @@ def test_template_defaults_derive_drag_without_table_rates(tmp_path):
     bounds: no models section) and a climb table without roc_ft_min, by the paper method
     (improved needs the rates): the altitude GA reaches the least-squares optimum, so
     derive-drag, from its derivative, keeps the climb (~20 s)."""
-    case = filled_case(tmp_path / "case")
+    case = filled_case(tmp_path / "case", training=False)
     doc = yaml.safe_load(case.read_text())
     del doc["models"]
     case.write_text(yaml.safe_dump(doc, sort_keys=False))
