@@ -604,9 +604,10 @@ def test_a_damaged_scenario_summary_is_named_not_dropped(tmp_path):
 
     (tmp_path / "scenarios").mkdir()
     (tmp_path / "scenarios" / "summary.json").write_text('{"scenarios": [')
-    with pytest.raises(InputError, match=r"summary\.json: not valid JSON .*; rerun the "
-                       r"scenario predictions"):
-        offtable.offtable_rows([Run(tmp_path, "improved", "")])
+    found, notes = offtable.summaries([Run(tmp_path, "improved", "")])
+    assert found == []  # left out, and said: the report prints the notes
+    [note] = notes
+    assert note.startswith("improved: scenario results left out: ") and "summary.json" in note
 
 
 def test_a_bad_executor_names_the_option(tmp_path):
