@@ -1136,3 +1136,8 @@ def manifests(out: str | os.PathLike) -> dict[str, dict]:
         return {}
     found = {p.stem: read_manifest(out, p.stem) for p in sorted(folder.glob("*.json"))}
     return {k: v for k, v in found.items() if v is not None}
+
+
+def method_out(out: Path, method: str) -> Path:
+    """Where a method's artefacts go: improved in ``out``, paper in ``out/paper``."""
+    return Path(out) if method == "improved" else Path(out) / "paper"

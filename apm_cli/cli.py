@@ -826,4 +826,56 @@ def export_cmd(
         err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False)
 
 
-from .validate import command as _validate  # noqa: E402, F401  (registers `apm validate`)
+def _signed(x, spec="+.2f"):
+    return "-" if x is None else format(x, spec)
+
+
+@app.command("validate")
+def validate_cmd(
+    flight: Annotated[Path, typer.Option("--flight", dir_okay=False,
+                                         help="Recorded flight (CSV or Parquet, "
+                                         "docs/validate.md).")],
+    config: ConfigOpt = DEFAULT_CONFIG,
+    out: OutOpt = None,
+    method: MethodOpt = None,
+    start_mass_kg: Annotated[
+        float | None,
+        typer.Option("--start-mass-kg", help="Mass at the first sample, for a file without "
+                     "mass_kg (the fuel flow, if any, gives the mass along it)."),
+    ] = None,
+    json_: JsonOpt = False,
+    debug: DebugOpt = False,
+):
+    """Predict the recorded flight's climbs and descents with the build's APM along the
+    flight's own speed profile; write <out>/validate/<flight stem>/."""
+    from .validate.compare import run
+
+    with _Run(config, out, json_, True, debug, method) as r:
+        summary = run(r.case, r.out, flight, start_mass_kg)
+        if json_:
+            typer.echo(json.dumps(summary, indent=2))
+        else:
+            t = Table(title=f"apm validate ({summary['method']}): {flight.name}, "
+                      f"{summary['atmosphere']}")
+            for col in ("phase", "levels ft", "N", "time MAPE %", "time min..max %",
+                        "fuel MAPE %", "end time %", "end fuel %"):
+                t.add_column(col, justify="left" if col == "phase" else "right", no_wrap=True)
+            for e in summary["phases"]:
+                tm, fu, last = e["time"] or {}, e["fuel"] or {}, e["levels"][-1]
+                t.add_row(e["phase"], f"{e['levels_ft'][0]:,.0f}-{e['levels_ft'][1]:,.0f}",
+                          str(tm.get("n", 0)), _signed(tm.get("mape_pct"), ".2f"),
+                          f"{_signed(tm.get('min_pct'))}..{_signed(tm.get('max_pct'))}",
+                          _signed(fu.get("mape_pct"), ".2f"), _signed(last["time_error_pct"]),
+                          _signed(last["fuel_error_pct"]))
+            out_console.print(t)
+            toc = summary["top_of_climb"]
+            out_console.print(f"top of climb ({toc['altitude_ft']:,.0f} ft): time "
+                              f"{_signed(toc['time_error_pct'])} %, "
+                              f"fuel {_signed(toc['fuel_error_pct'])} %"
+                              f" (fuel: {summary['fuel_reference']})", highlight=False)
+            for s in summary["skipped"]:
+                out_console.print(f"skipped {s}", highlight=False)
+            out_console.print(f"wrote {summary['folder']}/", highlight=False)
+        for w in summary["warnings"]:
+            err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
+                              soft_wrap=True)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import lineage, summary
+from .artefacts import method_out
 from .config import Case
 from .errors import ApmError
 
@@ -48,11 +49,6 @@ STAGES = (
     StageSpec("predict-climb", "predict_climb", False),
     StageSpec("predict-descent", "predict_descent", True),
 )
-
-
-def method_out(out: Path, method: str) -> Path:
-    """Where a method's artefacts go: improved in ``out``, paper in ``out/paper``."""
-    return Path(out) if method == "improved" else Path(out) / "paper"
 
 
 def run_stage(spec: StageSpec, case: Case, out: Path, settings, progress: Callable | None = None,
@@ -146,7 +142,8 @@ def run_case(case: Case, out: Path, settings, methods: tuple[str, ...] = RUN_MET
         except ApmError as exc:  # the baseline may not fit a new aircraft: say why, go on
             if method != "paper" or strict:
                 raise
-            failures[method] = summary.paper_failed(m_out, rows, exc, seen)
+            failures[method] = summary.paper_failed(m_out, rows, exc, seen,
+                                                   tuple(s.name for s in STAGES))
             continue
         failures.update(summary.after_method(method, m_out, strict))
     result: dict = {"stages": rows, "report": None, "failures": failures}

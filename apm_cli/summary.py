@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 
 from . import artefacts as art
+from .artefacts import method_out
 from .errors import InputError
 
 FAILED = "failed.json"
@@ -69,13 +70,13 @@ def baseline_failure(out: Path) -> str | None:
     return recorded_failure(out) or ("; ".join(prediction_failures(out)) or None)
 
 
-def paper_failed(out: Path, rows: list[dict], exc: Exception, on_stage=None) -> str:
+def paper_failed(out: Path, rows: list[dict], exc: Exception, on_stage=None,
+                 stages: tuple[str, ...] = ()) -> str:
     """A paper-method stage stopped: record why (the report's column), report its row
-    through ``on_stage``; ``rows`` are the rows reported so far."""
-    from .run import STAGES
-
+    through ``on_stage``; ``rows`` are the rows reported so far, ``stages`` the stage
+    names in order (the first not done is the one that stopped)."""
     done = {r["stage"] for r in rows if r.get("method") == "paper"}
-    stage = next((s.name for s in STAGES if s.name not in done), STAGES[-1].name)
+    stage = next((s for s in stages if s not in done), stages[-1] if stages else "?")
     reason = " ".join(str(exc).split())
     record_failure(out, stage, reason)
     row = {"stage": stage, "method": "paper", "out": str(out), "status": "failed",
@@ -184,8 +185,6 @@ def accuracy_lines(out: Path, methods: tuple[str, ...], truth_rows: list[dict] |
                    failures: dict[str, str] | None = None) -> list[str]:
     """The closing summary of ``apm run``: time errors against the tables per method,
     the parts against the truth where the case has one, the scenarios."""
-    from .run import method_out
-
     failures = failures or {}
     lines = ["accuracy, time against the tables (MAPE, max |error|):"]
     for m in methods:
