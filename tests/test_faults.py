@@ -475,6 +475,33 @@ def test_sighup_cleans_up_like_sigterm(out, tmp_path):
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP here")
+def test_a_hangup_of_the_whole_process_group_leaves_no_resource_tracker_noise(out, tmp_path):
+    """A closed terminal sends SIGHUP to every process of its group: the GA pool's helper
+    processes (forkserver, resource tracker) must outlive it so the owner cleans up; they
+    used to die first and print 'resource_tracker: process died unexpectedly' and
+    KeyError tracebacks."""
+    profile = tmp_path / "slow.yaml"
+    profile.write_text("population: 400\ngenerations: 4000\nruns: 4\nstall_generations: 0\n")
+    apm = Path(sys.executable).with_name("apm")
+    proc = subprocess.Popen([str(apm), "fit-thrust", "--config",
+                             str(Kit(tmp_path, out).case()), "--out", str(out), "-q",
+                             "--profile", str(profile), "--workers", "2"],
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    deadline = time.monotonic() + 60  # until the GA pool runs (its helpers started)
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            children.exists() and children.read_text().split()):
+        time.sleep(0.2)
+    time.sleep(2.0)
+    os.killpg(proc.pid, signal.SIGHUP)
+    _, err = proc.communicate(timeout=60)
+    time.sleep(1.0)  # the helpers' own shutdown messages would come after the owner's
+    assert proc.returncode == 143, err
+    assert "resource_tracker" not in err and "Traceback" not in err, err
+
+
 # --- CSV dialects and Parquet oddities -------------------------------------------------------
 
 THRUST_CSV = ("mach,altitude_ft,thrust_lbf\n0.2,0,40000\n0.4,0,38000\n0.2,10000,30000\n"

@@ -107,6 +107,7 @@ def _run_pool(run_fn, jobs, s, mp_context, progress):
 
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_HANGUP = {signal.SIGHUP} if hasattr(signal, "SIGHUP") else set()
 
 
 @contextlib.contextmanager
@@ -123,12 +124,17 @@ def _signals_deferred() -> Iterator[None]:
     for s, handler in previous.items():
         if handler not in (signal.SIG_IGN, None):
             signal.signal(s, lambda signum, frame: pending.append(signum))
+    # A terminal's hangup reaches the whole process group: the helper processes started
+    # here (the forkserver, multiprocessing's resource tracker) inherit a blocked SIGHUP,
+    # so they outlive it and the owner cleans up; ours is delivered when unblocked.
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HANGUP)
     try:
         yield
     finally:
         for s, handler in previous.items():
             if handler is not None:
                 signal.signal(s, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         for s in pending[:1]:
             signal.raise_signal(s)
 
