@@ -128,26 +128,36 @@ def test_export_json_reports_each_part(exported):
     assert {"thrust", "cd", "idle_thrust", "fuel_flow", "idle_fuel_flow"} <= set(parts)
     for e in parts.values():
         assert 0 <= e["rms_pct"] <= e["max_pct"] and e["n"] > 0
-    # measured on the bundled B737-400 (docs/export.md): thrust 0.80 % RMS, C_D 0.07 %
+    # measured on the bundled B737-400 (docs/export.md): thrust 0.81 % RMS, C_D 0.07 %;
+    # BADA's times on apm's states (what pyBADA's round trip meets, below): 0.81 % / 0.77 %
     assert parts["thrust"]["rms_pct"] < 1.5 and parts["cd"]["rms_pct"] < 0.5
     assert parts["fuel_flow"]["rms_pct"] < 1.5
+    assert parts["climb_time"]["max_pct"] <= 1.0 and parts["descent_time"]["max_pct"] <= 1.5
     assert {"case", "projected", "placeholder"} == set(rec["fields"])
     assert rec["envelope"]["climb"]["rows"] == 297
 
 
-def test_projection_minimises_the_weighted_thrust_error(exported):
-    """Moving Ctc1 either way from the projection raises the rate-weighted thrust error."""
+def test_projection_minimises_the_time_errors(exported):
+    """Moving Ctc1, Ctc3 or an idle fraction either way from the projection raises the sum of
+    squared relative time errors it minimises (the climbs' for the thrust, the descent's for
+    the idle), and those errors are what export.json reports."""
     from apm_cli.export import envelope
-    _, build = exported
+    root, build = exported
     env = envelope.load(build.case, build.out)
-    c, _ = bada3.project(env, build.case.aircraft.wing_area_m2)
-    rows = env["climb"]
+    s = build.case.aircraft.wing_area_m2
+    c, errors = bada3.project(env, s)
 
-    def cost(k):
-        t = bada3.thrust_n({**c, "Ctc1": c["Ctc1"] * k}, rows["altitude_ft"])
-        return np.sum((rows["weight_per_n"] * (t - rows["thrust_n"]))**2)
+    def cost(key, k):
+        cc = {**c, key: c[key] * k}
+        if key.startswith("Ctdes"):
+            return np.sum(bada3.time_error_pct(cc, env["paths"]["descent"], s, descent=True)**2)
+        return sum(np.sum(bada3.time_error_pct(cc, p, s)**2) for p in env["paths"]["climb"])
 
-    assert cost(1.0) < cost(1.001) and cost(1.0) < cost(0.999)
+    for key in ("Ctc1", "Ctc3", "Ctdes_low", "Ctdes_high"):
+        assert cost(key, 1.0) < cost(key, 1.002) and cost(key, 1.0) < cost(key, 0.998), key
+    rec = json.loads((root / "bada3" / "export.json").read_text())
+    assert rec["projection_error"]["climb_time"] == pytest.approx(errors["climb_time"])
+    assert errors["climb_time"]["n"] == 297 - 11 and errors["climb_time"]["unreached"] == 0
 
 
 def test_export_is_deterministic(exported, tmp_path):
@@ -311,9 +321,6 @@ def climbs(bada_aircraft, exported):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 1.02 % (62,500 kg, 2026-12-20): BADA 3's "
-                   "altitude-only quadratic thrust cannot follow apm's step at the 30,000 ft "
-                   "rating break (thrust projection 0.80 % RMS, 2.2 % max); target 1.0 %")
 def test_pybada_climb_times_within_1_pct(climbs):
     et, _ = climbs
     assert np.max(np.abs(et)) <= 1.0, f"largest time error {np.max(np.abs(et)):.3f} %"
@@ -326,10 +333,6 @@ def test_pybada_climb_fuel_within_1_5_pct(climbs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 2.13 % (15,000 -> 10,000 ft, 2026-12-20): "
-                   "BADA 3's idle is two constant fractions of its climb thrust, apm's a "
-                   "fraction linear in altitude of thrust at the descent's Mach (idle "
-                   "projection 8.7 % RMS); target 1.5 %")
 def test_pybada_idle_descent_times_within_1_5_pct(bada_aircraft, exported):
     build = exported[1]
     d, _ = art.read_parquet(build.out / "descent_prediction.parquet")

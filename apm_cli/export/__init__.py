@@ -145,7 +145,7 @@ def export(case, out: Path, fmt: str, to: Path, code: str | None = None) -> dict
                                                  float(r["altitude_ft"].max())],
                                  "mass_kg": [float(r["mass_kg"].min()),
                                              float(r["mass_kg"].max())]}
-                            for ph, r in env.items() if ph != "models"}}
+                            for ph, r in env.items() if ph in ("climb", "descent")}}
         art.write_json(staging / "export.json", rec)
         _commit(staging, to)
     finally:
@@ -186,6 +186,9 @@ def _bada3(case, out, env, folder: Path, code: str) -> dict:
                       "idle_thrust": "Ctdes_low (Hp <= Hp_des) or Ctdes_high x max climb thrust",
                       "fuel_flow": "Cf1 (1 + V_kt/Cf2) T/1000 [kg/min]",
                       "idle_fuel_flow": "Cf3 (1 - Hp/Cf4) [kg/min]"},
-            "weights": {"thrust, cd, idle_thrust": "the rate of climb one newton makes at the "
-                        "row, V / (m g X) (the identification's rate residual)",
+            "weights": {"cd": "the rate of climb one newton makes at the row, V / (m g X) "
+                        "(the identification's rate residual)",
+                        "thrust, idle_thrust": "none: fitted to BADA's relative time to every "
+                        "level of the climbs and from every level of the descent (climb_time, "
+                        "descent_time)",
                         "fuel_flow, idle_fuel_flow": "the time the row stands for, 1/|dh/dt|"}}

@@ -10,10 +10,12 @@ sections 3.6-3.9), Hp in ft, thrust in N for the whole aircraft:
 - drag ``CD0 + CD2 C_L^2`` with ``C_L = 2 m g / (rho V^2 S)`` (level flight);
 - fuel flow ``Cf1 (1 + V_kt/Cf2) T / 1000`` kg/min, idle ``Cf3 (1 - Hp/Cf4)`` kg/min.
 
-Each is fitted by linear least squares to the APM's own part over the envelope
-(envelope.py): thrust and drag weighted by the rate of climb a newton makes there (so the
-fit minimises the rate error the identification minimised), fuel flows by the time each row
-stands for. The coefficients are rounded to what the files hold before the errors are
+The drag and the fuel flows are fitted by linear least squares to the APM's own parts over
+the envelope (envelope.py): the drag weighted by the rate of climb a newton makes there (the
+identification's rate residual), fuel flows by the time each row stands for. The climb
+thrust and the idle are fitted to what a user sees, BADA's time to every level of the
+case's climbs and from every level of its descent against apm's (docs/export.md). The
+coefficients are rounded to what the files hold before the errors are
 measured, so export.json reports the files' own error. The file layout follows the BADA 3
 files (the demo files pyBADA ships; BlueSky's fixed-width formats in
 bluesky/traffic/performance/bada/coeff_bada.py): every data line starts ``CD``, numbers
@@ -26,8 +28,11 @@ from __future__ import annotations
 import re
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .. import atmosphere as isa
+from .. import predict
+from ..errors import InputError
 from ..units import KT_M_S, m_s_to_ft_min
 from .envelope import error_pct
 
@@ -81,32 +86,77 @@ def idle_fuel_kg_s(c: dict, hp_ft):
     return c["Cf3"] * (1.0 - np.asarray(hp_ft, float) / c["Cf4"]) / 60.0
 
 
+def path_rate_m_s(c: dict, p: dict, thrust, wing_area_m2: float):
+    """BADA's dh/dt [m/s] at a path's nodes (envelope._path: apm's speed, energy share and
+    mass) for ``thrust`` [N]: ``(T - D) V / (m g f)``, D at BADA's level-flight C_L."""
+    drag = (c["CD0"] + c["CD2"] * cl_level(p, wing_area_m2)**2) * p["q_pa"] * wing_area_m2
+    return (thrust - drag) * p["tas_m_s"] / (p["mass_kg"] * isa.G0 * p["factor"])
+
+
+def time_error_pct(c: dict, p: dict, wing_area_m2: float, descent: bool = False):
+    """BADA's time from the path's lowest level to each level above it against apm's [%]
+    (a descent: from each level down to the lowest); NaN where BADA does not get there."""
+    h = p["altitude_ft"]
+    rate = path_rate_m_s(c, p, descent_thrust_n(c, h) if descent else thrust_n(c, h),
+                         wing_area_m2) * (-1.0 if descent else 1.0)
+    t = predict.integrate(np.where(rate > 0, rate, np.nan), p["weights_ft"], p["segs"],
+                          p["levels"], 0.0)
+    return 100.0 * (t[1:] / p["time_min"][1:] - 1.0)
+
+
+def _fit_times(errors, x0):
+    """least squares of the relative time errors [%] ``errors(x)`` (NaN: BADA does not get
+    there, counted as a 1000 % miss) from ``x0``."""
+    def f(x):
+        e = errors(x)
+        return np.where(np.isfinite(e), e, 1e3)
+    sol = least_squares(f, x0, x_scale="jac", xtol=1e-12, ftol=1e-12)
+    return sol.x, float(np.sum(f(sol.x)**2))
+
+
 def project(env: dict, wing_area_m2: float) -> tuple[dict, dict]:
     """BADA 3 coefficients of the APM (rounded as written) and the projection error of each
-    part over the envelope: {name: value}, {part: {rms_pct, max_pct, n, ...}}."""
+    part over the envelope: {name: value}, {part: {rms_pct, max_pct, n, ...}}.
+
+    What a user of the files sees is the time (and fuel) to climb or descend, so the thrust
+    and the idle minimise BADA's relative time error to every level of the case's climbs and
+    descent (BADA's point mass on apm's speeds, energy share and masses, apm's quadrature),
+    not a rate error: a rate error counts by the time it lasts and errors of both signs along
+    a climb are traded against each other where they add up."""
     cl, de = env["climb"], env["descent"]
     h, hd = cl["altitude_ft"], de["altitude_ft"]
-    w = cl["weight_per_n"]
-    c0, c1, c2 = _lstsq(np.stack([np.ones_like(h), h, h**2], -1), cl["thrust_n"], w)
-    c = {"Ctc1": written(c0), "Ctc2": written(-c0 / c1), "Ctc3": written(c2 / c0)}
-    # The polar over both phases, against BADA's level-flight C_L: the drag the APM has.
+    climbs, descent = env["paths"]["climb"], env["paths"]["descent"]
+    # The polar over both phases, against BADA's level-flight C_L (the drag the APM has),
+    # weighted like the identification's rate residual: BADA's polar is the one nearest
+    # apm's in the norm apm's was identified in. (Fitted to the times with the thrust
+    # instead, C_D0 and Ctc1 trade against each other: C_D 14 % off apm's for 0.2 % of time.)
     both = {k: np.concatenate([cl[k], de[k]]) for k in cl}
     cl_b = cl_level(both, wing_area_m2)
     wd = both["weight_per_n"] * both["q_pa"] * wing_area_m2
     cd0, cd2 = _lstsq(np.stack([np.ones_like(cl_b), cl_b**2], -1), both["cd"], wd)
-    c.update(CD0=written(cd0), CD2=written(cd2))
-    # Idle: two fractions of BADA's climb thrust, switching at Hp_des (searched on a grid).
-    tb, wi = thrust_n(c, hd), de["weight_per_n"]
-    best = None
+    c = {"CD0": written(cd0), "CD2": written(cd2)}
+    # Climb thrust: from the linear fit to apm's thrust (rate-weighted), to the climb times.
+    u = 1e-4 * h  # [10,000 ft]: a well-scaled polynomial
+    b0 = _lstsq(np.stack([np.ones_like(u), u, u**2], -1), cl["thrust_n"], cl["weight_per_n"])
+
+    def thrust_coeffs(b):
+        return {"Ctc1": b[0], "Ctc2": -1e4 * b[0] / b[1], "Ctc3": 1e-8 * b[2] / b[0]}
+
+    b, _ = _fit_times(lambda b: np.concatenate(
+        [time_error_pct({**c, **thrust_coeffs(b)}, p, wing_area_m2) for p in climbs]), b0)
+    c.update({k: written(v) for k, v in thrust_coeffs(b).items()})
+    # Idle: two fractions of BADA's climb thrust switching at Hp_des (on a 500 ft grid, the
+    # path's nodes avoid it), fitted to the descent times from every level.
+    k0 = float(_lstsq(thrust_n(c, hd)[:, None], de["thrust_n"], de["weight_per_n"])[0])
+    best, nodes = None, descent["altitude_ft"]
     for hp in np.arange(np.floor(hd.min() / 500) * 500, hd.max() + 500, 500.0):
-        ks = []
-        for sel in (hd <= hp, hd > hp):
-            ks.append(float(_lstsq(tb[sel][:, None], de["thrust_n"][sel], wi[sel])[0])
-                      if sel.any() else np.nan)
-        ks = [k if np.isfinite(k) else ks[1 - i] for i, k in enumerate(ks)]
-        cost = np.sum((wi * (np.where(hd > hp, ks[1], ks[0]) * tb - de["thrust_n"]))**2)
+        k, cost = _fit_times(lambda k, hp=hp: time_error_pct(
+            {**c, "Ctdes_low": k[0], "Ctdes_high": k[1], "Hp_des": hp}, descent,
+            wing_area_m2, descent=True), np.array([k0, k0]))
+        if not (nodes > hp).any() or not (nodes <= hp).any():  # one side flown: one fraction
+            k[:] = k[0] if (nodes <= hp).any() else k[1]
         if best is None or cost < best[0]:
-            best = (cost, hp, ks)
+            best = (cost, hp, k)
     c.update(Ctdes_low=written(best[2][0]), Ctdes_high=written(best[2][1]),
              Hp_des=written(best[1]))
     # Fuel: BADA's flow at BADA's thrust, weighted by time.
@@ -134,7 +184,23 @@ def project(env: dict, wing_area_m2: float) -> tuple[dict, dict]:
     apm = m_s_to_ft_min(both["rate_m_s"])
     errors["climb_rate"] = error_pct(rate[:n], apm[:n])
     errors["descent_rate"] = error_pct(rate[n:], apm[n:])
+    # ... and the times they make (every level above each climb's first; the descent from
+    # every level down to its lowest), the quantity the thrust and idle minimise.
+    et = np.concatenate([time_error_pct(c, p, wing_area_m2) for p in climbs])
+    errors["climb_time"] = _abs_stats(et)
+    errors["descent_time"] = _abs_stats(time_error_pct(c, descent, wing_area_m2, True))
     return c, errors
+
+
+def _abs_stats(e) -> dict:
+    """error_pct's statistics of errors in % (NaN: a level BADA does not reach, counted)."""
+    e = np.asarray(e, float)
+    ok = e[np.isfinite(e)]
+    if not ok.size:
+        raise InputError("BADA 3's forms do not fit this APM's envelope: with the projected "
+                         "coefficients BADA's aircraft reaches none of the table's levels")
+    return {"rms_pct": float(np.sqrt(np.mean(ok**2))), "max_pct": float(np.max(np.abs(ok))),
+            "n": int(e.size), "unreached": int(e.size - ok.size)}
 
 
 # --- the files ------------------------------------------------------------------------------

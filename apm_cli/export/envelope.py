@@ -38,7 +38,19 @@ def _rows(case, columns, phase: str, full_thrust, fuel) -> dict:
             # makes, relative to the rate with the case's identification.relative_rate
             "weight_per_n": m_s_to_ft_min(tas / (mass * isa.G0 * factor))
             / (np.abs(m_s_to_ft_min(rate)) if case.identification.get("relative_rate") else 1.0),
-            "weight_kg": columns["weight_kg"]}
+            "weight_kg": columns["weight_kg"], "time_min": columns["time_pred_min"]}
+
+
+def _path(model, h, mass, time_min, breaks=()) -> dict:
+    """One climb (or the descent) at apm's quadrature nodes between the rows' levels ``h``
+    (ascending): apm's state at the nodes (mass interpolated from the rows'), and apm's
+    time from the lowest level to each level [min], what BADA's time is measured against."""
+    nodes, wts, segs = predict.quadrature_nodes(h, [*predict.breaks_ft(model), *breaks],
+                                                model.step_ft)
+    st = predict.flight_state(model.velocity, model.thrust, nodes, np.interp(nodes, h, mass))
+    return {"altitude_ft": nodes, "weights_ft": wts, "segs": segs, "levels": h.size,
+            "mass_kg": st.mass_kg, "tas_m_s": st.tas_m_s, "factor": st.factor, "q_pa": st.q_pa,
+            "time_min": np.abs(time_min - time_min[0])}
 
 
 def load(case, out) -> dict:
@@ -65,9 +77,17 @@ def load(case, out) -> dict:
     ok_c, ok_d = np.isfinite(c["time_pred_min"]), np.isfinite(d["time_pred_min"])
     c = {k: v[ok_c] for k, v in c.items()}
     d = {k: v[ok_d] for k, v in d.items()}
+    # Every climb from its weight's first level; the descent from its lowest level up, with
+    # nodes on a 500 ft grid too (where BADA's idle may switch, Hp_des).
+    climbs = [_path(cm, c["altitude_ft"][s], c["mass_kg"][s], c["time_pred_min"][s])
+              for s in (c["weight_kg"] == w for w in np.unique(c["weight_kg"]))]
+    hd = d["altitude_ft"]
+    grid = np.arange(np.ceil(hd.min() / 500) * 500, hd.max(), 500.0)
+    descent = _path(dm, hd, d["weight_kg"], d["time_pred_min"], grid)
     return {"climb": _rows(case, c, "climb", c["thrust_n"], c["fuel_flow_pred_kg_s"]),
             "descent": _rows(case, d, "descent", d["thrust_n"] / d["throttle"],
                              dm.fuel.descent_kg_s(ft_to_m(d["altitude_ft"]))),
+            "paths": {"climb": climbs, "descent": descent},
             "models": {"climb": cm, "descent": dm, "idle": throttle}}
 
 
