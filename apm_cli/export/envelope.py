@@ -38,7 +38,7 @@ def _rows(case, columns, phase: str, full_thrust, fuel) -> dict:
             # makes, relative to the rate with the case's identification.relative_rate
             "weight_per_n": m_s_to_ft_min(tas / (mass * isa.G0 * factor))
             / (np.abs(m_s_to_ft_min(rate)) if case.identification.get("relative_rate") else 1.0),
-            "weight_kg": columns["weight_kg"], "time_min": columns["time_pred_min"]}
+            "weight_kg": columns["weight_kg"]}
 
 
 def _path(model, h, mass, time_min, breaks=()) -> dict:
