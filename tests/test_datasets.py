@@ -60,12 +60,53 @@ def _generator():
     return gen
 
 
-def _same_parquet(new: Path, old: Path) -> None:
+# The altitude-only case's thrust law (C1..C3) is a LAPACK least-squares fit to OpenAP,
+# whose last bits depend on the CPU's BLAS kernels: its tables, made on an Intel Xeon,
+# come back here (AMD EPYC, 2026-12-20) within 2.1e-15 relative. Everything else is
+# compared bit for bit; any real change of the generator moves far more than this.
+CPU_RTOL = {"b737-alt-thrust": 1e-12}
+
+
+def _same_parquet(new: Path, old: Path, rtol: float = 0.0) -> None:
     a, b = pq.read_table(new), pq.read_table(old)
     assert a.schema.equals(b.schema), str(old)
     for name in b.column_names:
-        np.testing.assert_array_equal(a.column(name).to_numpy(), b.column(name).to_numpy(),
-                                      err_msg=f"{old}:{name}")
+        x, y = a.column(name).to_numpy(), b.column(name).to_numpy()
+        if rtol and np.issubdtype(np.asarray(y).dtype, np.floating):
+            np.testing.assert_allclose(x, y, rtol=rtol, atol=0.0, err_msg=f"{old}:{name}")
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=f"{old}:{name}")
+
+
+def _rtol(rel) -> float:
+    return CPU_RTOL.get(Path(rel).parts[0], 0.0)
+
+
+def _same_values(a, b, rtol: float, where: str) -> None:
+    """Equal structure; numbers within ``rtol``, or both below 1e-9 (a check's own
+    round-off, e.g. a 1e-12 ft/min residual, is noise on any CPU)."""
+    if isinstance(b, dict):
+        assert isinstance(a, dict) and a.keys() == b.keys(), where
+        for k in b:
+            _same_values(a[k], b[k], rtol, f"{where}.{k}")
+    elif isinstance(b, list):
+        assert isinstance(a, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same_values(x, y, rtol, f"{where}[{i}]")
+    elif isinstance(b, float) and not isinstance(b, bool):
+        assert isinstance(a, (int, float)), where
+        big = max(abs(a), abs(b))
+        assert abs(a - b) <= rtol * big or big < 1e-9, f"{where}: {a!r} != {b!r}"
+    else:
+        assert a == b, f"{where}: {a!r} != {b!r}"
+
+
+def _same_yaml(new: Path, old: Path, rtol: float = 0.0) -> None:
+    if not rtol:
+        assert new.read_text() == old.read_text(), str(old)
+        return
+    _same_values(yaml.safe_load(new.read_text()), yaml.safe_load(old.read_text()), rtol,
+                 str(old))
 
 
 @pytest.mark.datasets
@@ -74,9 +115,9 @@ def test_generator_reproduces_committed_files(tmp_path):
     _generator().main(tmp_path, verbose=False, cases=["b737-400", "b737-alt-thrust"],
                       offtable=False)
     for rel in PARQUETS:
-        _same_parquet(tmp_path / rel, DATASETS / rel)
+        _same_parquet(tmp_path / rel, DATASETS / rel, _rtol(rel))
     for rel in GENERATED_YAML:
-        assert (tmp_path / rel).read_text() == (DATASETS / rel).read_text(), rel
+        _same_yaml(tmp_path / rel, DATASETS / rel, _rtol(rel))
 
 
 @pytest.mark.datasets
