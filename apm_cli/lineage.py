@@ -197,10 +197,10 @@ def stage(name: str):
             tables = [k[6:] for k in STAGE_DEPENDS.get(name, ()) if k.startswith("table.")]
             # every input file read once: the tables fitted are the ones hashed
             with art.input_snapshot({case.path: case.sha256} if case.sha256 else None):
-                plausibility.check_case(case)
                 # before any work and staging; what is accepted with a warning is in
                 # the manifest and the summary
-                warnings = plausibility.check_tables(case, tables)
+                warnings = [*plausibility.check_case(case),
+                            *plausibility.check_tables(case, tables)]
                 record = {"lineage": fingerprint(case),
                           **({"warnings": warnings} if warnings else {})}
                 token = _CASE.set(case)

@@ -50,7 +50,10 @@ MIN_WEIGHT_STEP_KG = 1.0  # climb: two initial weights closer than this are one 
 # wrong unit or a typo, and the message names the unit the value probably is in.
 MTOW_KG = (5_000.0, 700_000.0)  # ATR 42: 18.6 t .. A380: 575 t
 WING_LOADING_KG_M2 = (150.0, 1_000.0)  # MTOW / wing area; ATR 72: 377, A320: 629, A380: 680
-THRUST_TO_WEIGHT = (0.18, 0.6)  # total take-off thrust / MTOW weight; A340-300: 0.22, A320: 0.31
+THRUST_TO_WEIGHT = (0.12, 0.6)  # total take-off thrust / MTOW weight: refused outside
+# Below this a transport's take-off rating is unusual (A340-300: 0.22, A320: 0.31): accepted
+# with a warning (one engine too few, or a maximum-climb figure given as the take-off one).
+WARN_THRUST_TO_WEIGHT = 0.18
 ENGINE_THRUST_LBF = (2_000.0, 150_000.0)  # per engine, take-off; GE90-115B: 115,300
 REFERENCE_POINT_FRACTION = (0.05, 1.0)  # reference-point thrust / take-off thrust
 MAX_NORMALISED_BOUND = 1_000.0  # models.*.bounds are in normalised units ([-1, 1] the paper's)
@@ -68,10 +71,10 @@ def _unit_hint(value: float, ok, candidates) -> str:
     return ""
 
 
-def check_case(case: Case) -> None:
+def check_case(case: Case) -> list[str]:
     """Values of the case that pass its own checks ("> 0") but no transport aircraft has:
     each an ``InputError`` naming the key, the range and, when one fits, the unit the
-    value is probably in."""
+    value is probably in. Returns the warnings (unusual, accepted)."""
     a, e, where = case.aircraft, case.engines, case.path
 
     def refuse(key, text, hint=""):
@@ -103,20 +106,10 @@ def check_case(case: Case) -> None:
                f"{e.reference_takeoff_thrust_lbf:.6g} lbf is outside {lo:g} .. {hi:g} lbf (one "
                "engine's take-off thrust)", _unit_hint(e.reference_takeoff_thrust_lbf,
                                                        lambda v: lo <= v <= hi, lbf_units))
-    lo, hi = THRUST_TO_WEIGHT
-    ratio = e.count * e.takeoff_thrust_lbf * N_PER_LBF / (a.mtow_kg * G0)
-    if not lo <= ratio <= hi:
-        hint = _unit_hint(e.takeoff_thrust_lbf,
-                          lambda v: lo <= e.count * v * N_PER_LBF / (a.mtow_kg * G0) <= hi,
-                          lbf_units)
-        if not hint:
-            fits = [n for n in range(1, 9)
-                    if lo <= n * e.takeoff_thrust_lbf * N_PER_LBF / (a.mtow_kg * G0) <= hi]
-            hint = f"; is engines.count right ({fits[0]} would fit)?" if fits else ""
-        refuse("engines.takeoff_thrust_lbf", f"{e.count} x {e.takeoff_thrust_lbf:.6g} lbf is "
-               f"{ratio:.3g} x the weight at aircraft.mtow_kg, outside a transport's take-off "
-               f"thrust-to-weight {lo:g} .. {hi:g}", hint)
-    if e.reference_point_thrust_lbf is not None:
+    warnings: list[str] = []
+    if e.takeoff_thrust_lbf is not None:
+        warnings += _thrust_to_weight(e, a, refuse, lbf_units)
+    if e.reference_point_thrust_lbf is not None and e.takeoff_thrust_lbf is not None:
         f = e.reference_point_thrust_lbf / e.takeoff_thrust_lbf
         lo, hi = REFERENCE_POINT_FRACTION
         if not lo <= f <= hi:
@@ -145,6 +138,32 @@ def check_case(case: Case) -> None:
                 refuse(f"models.{name}.{key}", f"[{low:.6g}, {high:.6g}] is beyond +-"
                        f"{MAX_NORMALISED_BOUND:g}; bounds are in normalised units ([-1, 1] is "
                        "the paper's, a few units is wide)")
+    return warnings
+
+
+def _thrust_to_weight(e, a, refuse, lbf_units) -> list[str]:
+    """Take-off thrust against the weight at MTOW: refused outside ``THRUST_TO_WEIGHT``
+    (a unit or the engine count), a warning below ``WARN_THRUST_TO_WEIGHT``."""
+    lo, hi = THRUST_TO_WEIGHT
+
+    def ratio(thrust_lbf, count=e.count):
+        return count * thrust_lbf * N_PER_LBF / (a.mtow_kg * G0)
+
+    r = ratio(e.takeoff_thrust_lbf)
+    fits = [n for n in range(1, 9) if WARN_THRUST_TO_WEIGHT <= ratio(e.takeoff_thrust_lbf, n)
+            <= hi]
+    count_hint = f"; is engines.count right ({fits[0]} would fit)?" if fits else ""
+    text = (f"{e.count} x {e.takeoff_thrust_lbf:.6g} lbf is {r:.3g} x the weight at "
+            f"aircraft.mtow_kg")
+    if not lo <= r <= hi:
+        hint = _unit_hint(e.takeoff_thrust_lbf, lambda v: lo <= ratio(v) <= hi, lbf_units)
+        refuse("engines.takeoff_thrust_lbf", f"{text}, outside a transport's take-off "
+               f"thrust-to-weight {lo:g} .. {hi:g}", hint or count_hint)
+    if r < WARN_THRUST_TO_WEIGHT:
+        return [f"engines.takeoff_thrust_lbf: {text}, low for a take-off rating (transports: "
+                f"{WARN_THRUST_TO_WEIGHT:g} .. {hi:g}){count_hint}; or is it a maximum climb "
+                "figure? (then engines.scaling: max_climb with engines.max_climb_thrust_lbf)"]
+    return []
 
 
 def check_tables(case: Case, kinds) -> list[str]:

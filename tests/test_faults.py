@@ -337,7 +337,7 @@ KINDS = [
      ["is it in ft^2? 980 ft^2 = 91.045 m^2"]),
     ("takeoff-thrust-1e300", "fit-thrust",
      lambda k: k.case(set_("engines.takeoff_thrust_lbf", 1e300)),
-     ["engines.takeoff_thrust_lbf:", "thrust-to-weight 0.18 .. 0.6"]),
+     ["engines.takeoff_thrust_lbf:", "thrust-to-weight 0.12 .. 0.6"]),
     ("takeoff-thrust-1", "fit-thrust", lambda k: k.case(set_("engines.takeoff_thrust_lbf", 1)),
      ["engines.takeoff_thrust_lbf: 2 x 1 lbf"]),
     ("takeoff-thrust-kn", "fit-thrust",
@@ -346,8 +346,11 @@ KINDS = [
     ("reference-thrust-kn", "fit-thrust",
      lambda k: k.case(set_("engines.reference_engine.takeoff_thrust_lbf", 205.3)),
      ["engines.reference_engine.takeoff_thrust_lbf:", "is it in kN? 205.3 kN = 46153.3 lbf"]),
-    ("one-engine-on-a-twin", "fit-thrust", lambda k: k.case(set_("engines.count", 1)),
-     ["engines.takeoff_thrust_lbf: 1 x", "is engines.count right (2 would fit)?"]),
+    ("one-engine-on-a-trijet", "fit-thrust", lambda k: k.case(lambda r: (
+        set_("aircraft.mtow_kg", 2 * 68000)(r), set_("aircraft.mzfw_kg", 2 * 53000)(r),
+        set_("aircraft.wing_area_m2", 2 * 91.04)(r), set_("engines.count", 1)(r))),
+     ["engines.takeoff_thrust_lbf: 1 x", "outside a transport's take-off thrust-to-weight "
+      "0.12 .. 0.6", "is engines.count right (3 would fit)?"]),
     ("bounds-1e300", "fit-thrust",
      lambda k: k.case(set_("models.thrust.bounds", [-1e300, 1e300])),
      ["models.thrust.bounds: [-1e+300, 1e+300] is beyond +-1000", "normalised units"]),
@@ -441,8 +444,21 @@ def test_fault_exits_2_with_one_line_and_changes_nothing(out, tmp_path, kind, st
 def test_the_bundled_cases_pass_every_limit():
     for name in ("b737-400.yaml", "a320.yaml", "b737-alt-thrust.yaml"):
         case = load_case(ROOT / "configs" / name)
-        plausibility.check_case(case)
+        assert plausibility.check_case(case) == []
         assert plausibility.check_tables(case, ["thrust", "climb", "descent", "training"]) == []
+
+
+def test_one_engine_on_a_twin_is_a_warning_naming_the_count(tmp_path):
+    """A take-off thrust-to-weight of 0.147 (the B737 with engines.count 1) is no
+    transport's, but a maximum-climb figure given as take-off thrust reads the same: a
+    warning with both causes, not a refusal (the identification's thrust correction
+    would absorb it silently)."""
+    raw = case_dict()
+    raw["engines"]["count"] = 1
+    case = load_case(Kit(tmp_path, tmp_path).case(lambda r: r.update(raw)))
+    [warning] = plausibility.check_case(case)
+    assert warning.startswith("engines.takeoff_thrust_lbf: 1 x 22000 lbf is 0.147 x the weight")
+    assert "is engines.count right (2 would fit)?" in warning and "max_climb" in warning
 
 
 def test_a_schedule_a_few_percent_off_is_a_warning(tmp_path):
