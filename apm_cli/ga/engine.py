@@ -206,6 +206,25 @@ def _learn_frame(C, f, s: GASettings, previous: _Frame) -> _Frame:
     return _Frame(m=best.copy(), V=previous.V @ W, lam=lam, width=width)
 
 
+class _Watch:
+    """After each generation: the progress report and the stall rule (``stall_generations``)."""
+
+    def __init__(self, s: GASettings, run: int, progress: Progress | None):
+        self.s, self.run, self.progress = s, run, progress
+        self.every = max(1, s.generations // PROGRESS_CALLS)
+        self.stall, self.best = 0, math.inf
+
+    def stop(self, g: int, best) -> bool:
+        """Report generation ``g``'s ``best``; True when the stall rule ends the run there."""
+        if self.progress is not None and (g + 1) % self.every == 0 and g + 1 < self.s.generations:
+            self.progress(self.run, g + 1, float(best), False)
+        if not self.s.stall_generations:
+            return False
+        self.stall = self.stall + 1 if best >= self.best else 0
+        self.best = min(self.best, best)
+        return self.stall >= self.s.stall_generations
+
+
 def _run(objective, lower, upper, s: GASettings, seed: np.random.SeedSequence,
          run: int, progress: Progress | None = None):
     """One GA run; returns (coef, mse, history, generations actually run)."""
@@ -234,10 +253,9 @@ def _run(objective, lower, upper, s: GASettings, seed: np.random.SeedSequence,
     f = objective(C)
     _check_fitness(f, pop)
     history = np.empty(gens)
-    every = max(1, gens // PROGRESS_CALLS)
+    watch = _Watch(s, run, progress)
     done = gens
     e = s.elites
-    stall, best_so_far = 0, math.inf
     for g in range(gens):
         if improved and g > 0 and g % s.refresh == 0:
             frame = _learn_frame(C, f, s, frame)
@@ -271,14 +289,9 @@ def _run(objective, lower, upper, s: GASettings, seed: np.random.SeedSequence,
             C = C_next
         G, f = G_next, f_next
         history[g] = f.min()
-        if progress is not None and (g + 1) % every == 0 and g + 1 < gens:
-            progress(run, g + 1, float(history[g]), False)
-        if s.stall_generations:
-            stall = stall + 1 if history[g] >= best_so_far else 0
-            best_so_far = min(best_so_far, history[g])
-            if stall >= s.stall_generations:
-                done = g + 1
-                break
+        if watch.stop(g, history[g]):
+            done = g + 1
+            break
     if not improved:
         C = decode(G)
     history[done:] = history[done - 1]
@@ -313,9 +326,8 @@ def _run_paper(objective, lower, upper, s: GASettings, seed: np.random.SeedSeque
     G_next, f_next = np.empty_like(G), np.empty_like(f)
     keep = np.empty(e, dtype=np.int64)
     history = np.empty(gens)
-    every = max(1, gens // PROGRESS_CALLS)
+    watch = _Watch(s, run, progress)
     done = gens
-    stall, best_so_far = 0, math.inf
     for g in range(gens):
         if e == 1:
             keep[0] = best
@@ -324,14 +336,9 @@ def _run_paper(objective, lower, upper, s: GASettings, seed: np.random.SeedSeque
         best = kernel.generation(rng, G, f, keep, G_next, f_next)
         G, G_next, f, f_next = G_next, G, f_next, f
         history[g] = f[best]
-        if progress is not None and (g + 1) % every == 0 and g + 1 < gens:
-            progress(run, g + 1, float(history[g]), False)
-        if s.stall_generations:
-            stall = stall + 1 if history[g] >= best_so_far else 0
-            best_so_far = min(best_so_far, history[g])
-            if stall >= s.stall_generations:
-                done = g + 1
-                break
+        if watch.stop(g, history[g]):
+            done = g + 1
+            break
     history[done:] = history[done - 1]
     return kernel.decode(G[best:best + 1])[0], float(f[best]), history, done
 

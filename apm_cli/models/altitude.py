@@ -121,18 +121,11 @@ class PaperClimbAltitude:
         return climb_rate_eq15(self.coef, w * W_SCALE, t * T_SCALE) * RATE_FT_MIN
 
     def record(self) -> dict:
-        return {
-            "form": "paper",
-            "equation": "14 (rate: 15)",
-            "expression": "h = a9 + b9 W + c9 t + d9 W t + e9 t^2 + f9 W t^2 + g9 ln(t)",
-            "normalisation": {"altitude_ft": H_SCALE, "weight_kg": W_SCALE, "time_min": T_SCALE},
-            "coefficients": dict(zip(CLIMB_NAMES, map(float, self.coef), strict=True)),
-            "valid": {
-                "weight_kg": list(self.weight_range_kg),
-                "time_min": list(self.time_range_min),
-                "altitude_ft": list(self.altitude_range_ft),
-            },
-        }
+        return {"form": "paper", "equation": "14 (rate: 15)",
+                "expression": "h = a9 + b9 W + c9 t + d9 W t + e9 t^2 + f9 W t^2 + g9 ln(t)",
+                "normalisation": {"altitude_ft": H_SCALE, "weight_kg": W_SCALE,
+                                  "time_min": T_SCALE},
+                "coefficients": _coefficients(CLIMB_NAMES, self.coef), "valid": _valid(self)}
 
 
 @dataclass
@@ -162,17 +155,10 @@ class PaperDescentAltitude:
         return descent_rate_eq18(self.coef, t * T_SCALE) * RATE_FT_MIN
 
     def record(self) -> dict:
-        return {
-            "form": "paper",
-            "equation": "17 (rate: 18)",
-            "expression": "h = a11 + b11 t + c11 t^2 + d11 ln(t)",
-            "normalisation": {"altitude_ft": H_SCALE, "time_min": T_SCALE},
-            "coefficients": dict(zip(DESCENT_NAMES, map(float, self.coef), strict=True)),
-            "valid": {
-                "time_min": list(self.time_range_min),
-                "altitude_ft": list(self.altitude_range_ft),
-            },
-        }
+        return {"form": "paper", "equation": "17 (rate: 18)",
+                "expression": "h = a11 + b11 t + c11 t^2 + d11 ln(t)",
+                "normalisation": {"altitude_ft": H_SCALE, "time_min": T_SCALE},
+                "coefficients": _coefficients(DESCENT_NAMES, self.coef), "valid": _valid(self)}
 
 
 # --- improved: t(h, W) in two pieces, continuous at the crossover ------------------------
@@ -305,15 +291,11 @@ class PiecewiseTime:
             "equation": "t(h, W): Chebyshev below the crossover, power series above, "
             "continuous at the crossover",
             "normalisation": {"time_min": T_SCALE},
-            "coefficients": dict(zip(self.names, map(float, self.coef), strict=True)),
+            "coefficients": _coefficients(self.names, self.coef),
             "crossover_ft": self.crossover_ft,
             "degrees": {"low": self.low_degree, "high": self.high_degree,
                         "weight": self.weight_degree},
-            "valid": {
-                "weight_kg": list(self.weight_range_kg),
-                "time_min": list(self.time_range_min),
-                "altitude_ft": list(self.altitude_range_ft),
-            },
+            "valid": _valid(self),
         }
 
 
@@ -339,6 +321,17 @@ def _chebvander_derivative(u, degree):
 def _range(x) -> tuple[float, float]:
     x = np.asarray(x, dtype=float)
     return (float(x.min()), float(x.max()))
+
+
+def _coefficients(names, coef) -> dict[str, float]:
+    return dict(zip(names, map(float, coef), strict=True))
+
+
+def _valid(model) -> dict[str, list[float]]:
+    """A record's fitted ranges: those of weight, time and altitude that ``model`` has."""
+    return {key: list(getattr(model, attr)) for key, attr in (
+        ("weight_kg", "weight_range_kg"), ("time_min", "time_range_min"),
+        ("altitude_ft", "altitude_range_ft")) if hasattr(model, attr)}
 
 
 def from_record(record: dict):

@@ -95,12 +95,8 @@ def describe(run: Run) -> dict:
 
 def _throttle_line(t: dict) -> str:
     parts = [f"model {t['model']}"]
-    if t.get("fitted_to"):
-        parts.append(f"fitted to {t['fitted_to']}")
-    if t.get("direction_rule"):
-        parts.append(f"rule: {t['direction_rule']}")
-    if t.get("direction"):
-        parts.append(f"result: beta_t {t['direction']}")
+    parts += [f"{label} {t[k]}" for k, label in (("fitted_to", "fitted to"),
+              ("direction_rule", "rule:"), ("direction", "result: beta_t")) if t.get(k)]
     c = t.get("clipping")
     if c:
         lo, hi = c["unclipped_range"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import re
 from html import escape
+from itertools import groupby
 from pathlib import Path
 
 from . import analysis
@@ -58,24 +59,16 @@ def _columns_html(descriptions: list[dict]) -> list[str]:
     """'How each column was made': the markdown section's lines as HTML."""
     from . import columns
 
-    out, in_list = [], False
-    for line in columns.markdown(descriptions):
-        if line.startswith("- ") and not in_list:
-            out.append('<ul class="notes">')
-            in_list = True
-        if not line.startswith("- ") and in_list:
-            out.append("</ul>")
-            in_list = False
-        if line.startswith("## "):
-            out.append(f"<h2>{escape(line[3:])}</h2>")
-        elif line.startswith("### "):
-            out.append(f"<h3>{escape(line[4:].replace('`', ''))}</h3>")
-        elif line.startswith("- "):
-            out.append(f"<li>{escape(line[2:])}</li>")
-        elif line:
-            out.append(f"<p>{escape(line)}</p>")
-    if in_list:
-        out.append("</ul>")
+    out = []
+    for is_item, group in groupby(columns.markdown(descriptions), lambda s: s.startswith("- ")):
+        if is_item:
+            out += ['<ul class="notes">', *(f"<li>{escape(s[2:])}</li>" for s in group), "</ul>"]
+            continue
+        for line in filter(None, group):
+            tag, text = (("h2", line[3:]) if line.startswith("## ") else
+                         ("h3", line[4:].replace("`", "")) if line.startswith("### ") else
+                         ("p", line))
+            out.append(f"<{tag}>{escape(text)}</{tag}>")
     return out
 
 
