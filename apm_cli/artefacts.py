@@ -54,33 +54,18 @@ PARQUET_METADATA_KEY = b"apm"
 TABLE_SUFFIXES = (".parquet", ".csv")
 
 
-# --------------------------------------------------------------------------
-# Table schemas
-# --------------------------------------------------------------------------
+# --- Table schemas ------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Quantity:
-    """One physical quantity of an input table.
+    """One physical quantity of an input table."""
 
-    Attributes
-    ----------
-    stem : str
-        Column name without its unit, e.g. ``"altitude"``.
-    unit : str or None
-        Canonical unit suffix, e.g. ``"ft"``; None for a dimensionless
-        quantity (the column is then just the stem, e.g. ``"mach"``).
-    alternatives : Mapping[str, Callable]
-        Other accepted unit suffixes, each with the function that converts a
-        float64 array in that unit to the canonical unit.
-    nonnegative : bool
-        Whether a negative value is an error.
-    """
-
-    stem: str
-    unit: str | None
+    stem: str  # the column's name without its unit, e.g. "altitude"
+    unit: str | None  # the canonical unit suffix, "ft"; None: dimensionless ("mach")
+    # Other accepted unit suffixes, each with its conversion to the canonical unit.
     alternatives: Mapping[str, Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict)
-    nonnegative: bool = False
+    nonnegative: bool = False  # a negative value is an error
 
     @property
     def column(self) -> str:
@@ -113,28 +98,14 @@ QUANTITIES: dict[str, Quantity] = {
 
 @dataclass(frozen=True)
 class TableSchema:
-    """What an input table of one kind must hold.
-
-    Attributes
-    ----------
-    kind : str
-        ``"thrust"``, ``"climb"`` or ``"descent"``.
-    required, optional : tuple of str
-        Canonical column names.
-    key : tuple of str
-        Columns that identify a row, in sort order (primary first). Two rows
-        with the same key are an error.
-    increasing : tuple of str or None
-        ``(along, value)``: within each group of the key columns before
-        ``along``, ``value`` must increase strictly with ``along``.
-    meaning : str
-        What the increasing ``value`` is, for the error message.
-    """
+    """What an input table of one kind (thrust, climb, descent) must hold."""
 
     kind: str
-    required: tuple[str, ...]
+    required: tuple[str, ...]  # canonical column names
     optional: tuple[str, ...] = ()
-    key: tuple[str, ...] = ()
+    key: tuple[str, ...] = ()  # what identifies a row (once only), in sort order
+    # (along, value): within each group of the key columns before ``along``, ``value``
+    # increases strictly with ``along``; ``meaning`` says what it is, for the message.
     increasing: tuple[str, str] | None = None
     meaning: str = ""
 
@@ -145,33 +116,20 @@ class TableSchema:
 
 
 TABLE_SCHEMAS: dict[str, TableSchema] = {
-    "thrust": TableSchema(
-        kind="thrust",
-        required=("mach", "altitude_ft", "thrust_lbf"),
-        key=("altitude_ft", "mach"),
-    ),
-    "climb": TableSchema(
-        kind="climb",
-        required=("weight_kg", "altitude_ft", "time_min"),
-        optional=("tas_kt", "roc_ft_min", "fuel_kg", "distance_nm"),
-        key=("weight_kg", "altitude_ft"),
-        increasing=("altitude_ft", "time_min"),
-        meaning="time to climb from the start level",
-    ),
-    "descent": TableSchema(
-        kind="descent",
-        required=("altitude_ft", "time_min"),
-        optional=("weight_kg", "tas_kt", "rod_ft_min"),
-        key=("altitude_ft",),
-        increasing=("altitude_ft", "time_min"),
-        meaning="time to descend to the end level",
-    ),
+    "thrust": TableSchema("thrust", required=("mach", "altitude_ft", "thrust_lbf"),
+                          key=("altitude_ft", "mach")),
+    "climb": TableSchema("climb", required=("weight_kg", "altitude_ft", "time_min"),
+                         optional=("tas_kt", "roc_ft_min", "fuel_kg", "distance_nm"),
+                         key=("weight_kg", "altitude_ft"), increasing=("altitude_ft", "time_min"),
+                         meaning="time to climb from the start level"),
+    "descent": TableSchema("descent", required=("altitude_ft", "time_min"),
+                           optional=("weight_kg", "tas_kt", "rod_ft_min"), key=("altitude_ft",),
+                           increasing=("altitude_ft", "time_min"),
+                           meaning="time to descend to the end level"),
 }
 
 
-# --------------------------------------------------------------------------
-# Reading input tables
-# --------------------------------------------------------------------------
+# --- Reading input tables -----------------------------------------------------
 
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _NON_FINITE = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
@@ -179,30 +137,10 @@ _MISSING = {"", "na", "n/a", "null", "none", "#n/a"}
 
 
 def read_table(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
-    """Read and validate an input table.
-
-    Parameters
-    ----------
-    path : path-like
-        A ``.parquet`` or ``.csv`` file.
-    kind : str
-        A key of ``TABLE_SCHEMAS``: ``"thrust"``, ``"climb"`` or ``"descent"``.
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        One float64 1-D array per canonical column present (required columns
-        always, optional ones if given), all the same length, in canonical
-        units (ft, min, kg, lbf, kt, ft/min, nm), sorted by the schema key
-        (climb: weight then altitude; descent: altitude; thrust: altitude
-        then Mach).
-
-    Raises
-    ------
-    InputError
-        On any problem with the file or its values; the message names the
-        file, the column and the first bad row.
-    """
+    """Read and validate a ``.parquet`` or ``.csv`` table of ``kind`` (a key of
+    ``TABLE_SCHEMAS``): one float64 array per canonical column present, in canonical
+    units (ft, min, kg, lbf, kt, ft/min, nm), sorted by the schema's key. Any problem is
+    an InputError that names the file, the column and the first bad row."""
     if kind not in TABLE_SCHEMAS:
         raise InputError(f"unknown table kind {kind!r}; accepted: {', '.join(TABLE_SCHEMAS)}")
     schema = TABLE_SCHEMAS[kind]
@@ -502,9 +440,7 @@ def _check_increasing(
     )
 
 
-# --------------------------------------------------------------------------
-# Hashes and provenance
-# --------------------------------------------------------------------------
+# --- Hashes and provenance ----------------------------------------------------
 
 
 # Inside :func:`input_snapshot` (one stage run) every input file is read once: the
@@ -572,35 +508,12 @@ def sha256_file(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
-def provenance(
-    config_path: str | os.PathLike | None,
-    input_paths: list,
-    started: float,
-    extra: dict | None = None,
-) -> dict:
-    """What produced an artefact: version, inputs and config with their hashes, time.
-
-    Parameters
-    ----------
-    config_path : path-like or None
-        The case config.
-    input_paths : list of path-like
-        Every file the stage read (tables, upstream artefacts).
-    started : float
-        When the stage started: ``time.perf_counter()`` (preferred) or
-        ``time.time()``; either is recognised.
-    extra : dict, optional
-        More top-level entries (e.g. ``{"stage": "fit-thrust", "seed": 1}``);
-        a key that clashes with a standard entry is a ``ValueError``.
-
-    Returns
-    -------
-    dict
-        ``apm_version``, ``created_utc`` (ISO 8601, seconds, ``Z``),
-        ``wall_time_s``, ``config`` ``{path, sha256}``, ``inputs``
-        ``[{path, sha256}, ...]``, ``python``, ``numpy``, ``pyarrow``,
-        ``platform``, then ``extra``.
-    """
+def provenance(config_path: str | os.PathLike | None, input_paths: list, started: float,
+               extra: dict | None = None) -> dict:
+    """What produced an artefact: version, time, the case config and every file the stage
+    read (``input_paths``) with their sha256, the platform, then ``extra`` (a key that
+    clashes with a standard entry is a ValueError). ``started``: when the stage started,
+    by ``time.perf_counter()`` (preferred) or ``time.time()``."""
     # An epoch timestamp is ~1.7e9 s; a perf_counter value would need decades
     # of uptime to get there, so the two cannot be confused.
     now = time.time() if started > 1e9 else time.perf_counter()
@@ -624,9 +537,7 @@ def provenance(
     return record
 
 
-# --------------------------------------------------------------------------
-# Writing and reading artefacts
-# --------------------------------------------------------------------------
+# --- Writing and reading artefacts --------------------------------------------
 
 
 def _jsonable(obj: Any, where: str) -> Any:
@@ -681,14 +592,10 @@ def _write_error(path: Path, exc: OSError) -> ApmError:
 
 
 def _atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> Path:
-    """Write through ``write(fh)`` into a temp file next to ``path``, then rename.
-
-    On any failure the temp file is removed and whatever was at ``path``
-    stays as it was. OS errors become ``ApmError`` naming the file (an
-    ``InputError`` when the folder is not writable). Inside a
-    :func:`stage_outputs` block, a file of the stage's folder goes to the
-    block's staging folder instead (see there).
-    """
+    """Write through ``write(fh)`` into a temp file next to ``path``, then rename. On any
+    failure the temp file is removed and ``path`` stays as it was; OS errors become an
+    ApmError naming the file (InputError: a folder not writable). Inside a
+    :func:`stage_outputs` block, a file of the stage's folder goes to its staging folder."""
     shown = Path(path)
     path = _staged_path(shown)
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
@@ -715,15 +622,11 @@ def _atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) ->
 
 
 def write_json(path: str | os.PathLike, obj: dict) -> Path:
-    """Write ``obj`` as JSON (indent 2, key order kept), atomically.
-
-    numpy scalars and arrays become numbers and lists. NaN or inf anywhere is
-    a ``ValueError`` and an unsupported type a ``TypeError``, both naming the
-    key path, raised before anything touches the disk.
-    """
+    """Write ``obj`` as JSON (indent 2, key order kept), atomically. numpy values become
+    numbers and lists; NaN or inf (ValueError) or an unsupported type (TypeError) is
+    refused, naming the key path, before anything touches the disk."""
     text = json.dumps(_jsonable(obj, "$"), indent=2, allow_nan=False) + "\n"
-    data = text.encode("utf-8")
-    return write_bytes(path, data)
+    return write_bytes(path, text.encode("utf-8"))
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -731,16 +634,10 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return _atomic_write(path, lambda fh: fh.write(data))
 
 
-def write_parquet(
-    path: str | os.PathLike,
-    columns: dict[str, np.ndarray],
-    metadata: dict | None = None,
-) -> Path:
-    """Write 1-D arrays of equal length as a Parquet file, atomically.
-
-    ``metadata`` (provenance, units, ...) is stored as JSON under the schema
-    metadata key ``b"apm"``; it follows the rules of ``write_json``.
-    """
+def write_parquet(path: str | os.PathLike, columns: dict[str, np.ndarray],
+                  metadata: dict | None = None) -> Path:
+    """Write 1-D arrays of equal length as a Parquet file, atomically; ``metadata``
+    (provenance, units, ...) as JSON under the schema key ``b"apm"`` (as ``write_json``)."""
     lengths = {k: np.shape(v) for k, v in columns.items()}
     if any(len(s) != 1 for s in lengths.values()) or len({s for s in lengths.values()}) > 1:
         raise ValueError(f"write_parquet {path}: columns must be 1-D of equal length: {lengths}")
@@ -760,15 +657,8 @@ def _rerun(produced_by: str | None) -> str:
 
 
 def read_json(path: str | os.PathLike, produced_by: str | None = None) -> dict:
-    """Read a JSON artefact (an object at the top level).
-
-    Parameters
-    ----------
-    path : path-like
-    produced_by : str, optional
-        The stage that writes it, e.g. ``"fit-thrust"``; named in the error
-        when the file is missing or damaged.
-    """
+    """Read a JSON artefact (an object at the top level); ``produced_by``, the stage that
+    writes it (``"fit-thrust"``), is named when the file is missing or damaged."""
     path = Path(path)
     try:  # a file the running stage wrote itself is read from its staging folder
         text = (staged_copy(path) or path).read_text(encoding="utf-8")
@@ -794,10 +684,8 @@ def read_json(path: str | os.PathLike, produced_by: str | None = None) -> dict:
 def read_parquet(
     path: str | os.PathLike, produced_by: str | None = None
 ) -> tuple[dict[str, np.ndarray], dict]:
-    """Read a Parquet artefact: its columns as numpy arrays and its ``apm`` metadata.
-
-    A file without ``apm`` metadata gives ``{}``.
-    """
+    """Read a Parquet artefact: its columns as numpy arrays and its ``apm`` metadata
+    (``{}`` without)."""
     path = Path(path)
     source = staged_copy(path) or path  # the running stage's own file, if it wrote one
     if not source.exists():
@@ -821,9 +709,7 @@ def read_parquet(
     return columns, metadata
 
 
-# --------------------------------------------------------------------------
-# All-or-nothing stage outputs
-# --------------------------------------------------------------------------
+# --- All-or-nothing stage outputs ---------------------------------------------
 #
 # A stage writes several files that belong together (thrust.json, its residuals,
 # its history). Inside ``stage_outputs(out, stage)`` every artefact written to
@@ -1020,9 +906,7 @@ def _roll_forward(committed: Path) -> None:
     shutil.rmtree(committed, ignore_errors=True)
 
 
-# --------------------------------------------------------------------------
-# One writer per output folder
-# --------------------------------------------------------------------------
+# --- One writer per output folder ---------------------------------------------
 #
 # A command that writes into ``out`` holds an exclusive flock on the folder itself
 # (no lock file to leave behind; the OS releases it when the process dies, however it

@@ -64,6 +64,12 @@ _OFF_TERMINAL_WIDTH = 100  # what a log or CI shows; tables never cut a value (c
 out_console = _console()
 err_console = _console(stderr=True)
 
+
+def _say(text: str, style: str = "yellow", soft_wrap: bool = True) -> None:
+    """``text`` (no markup of its own) on stderr in ``style``."""
+    err_console.print(f"[{style}]{escape(text)}[/{style}]", highlight=False, soft_wrap=soft_wrap)
+
+
 DEFAULT_CONFIG = Path("configs/b737-400.yaml")
 ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="Case YAML file.", dir_okay=False)]
 OutOpt = Annotated[
@@ -157,8 +163,7 @@ class _Run:
                                  "(apm init NAME writes one)")
             self.case = load_case(self.config)
             for note in self.case.notes:  # a removed flag, ignored: say so, go on
-                err_console.print(f"[yellow]warning: {escape(note)}[/yellow]",
-                                  highlight=False, soft_wrap=True)
+                _say(f"warning: {note}")
             if self.method is not None:
                 if self.method not in METHODS:
                     raise InputError(
@@ -234,8 +239,7 @@ class _Run:
             self._lock.__exit__(None, None, None)
         forced = lineage.forced_uses()  # cleared either way; shown when they were used
         for message in forced if exc is None else []:
-            err_console.print(f"[yellow]--force: used anyway: {escape(message)}[/yellow]",
-                              highlight=False, soft_wrap=True)
+            _say(f"--force: used anyway: {message}")
         bar = getattr(self, "_bar", None)
         if bar is not None:
             bar.stop()
@@ -248,28 +252,24 @@ class _Run:
             self._fail(exc)
         if isinstance(exc, KeyboardInterrupt):  # SIGINT, or SIGTERM (see main)
             terminated = isinstance(exc, Terminated)
-            err_console.print(f"[red]{'terminated' if terminated else 'interrupted'}: this "
-                              "stage wrote nothing; earlier outputs are unchanged[/red]",
-                              highlight=False, soft_wrap=True)
+            _say(f"{'terminated' if terminated else 'interrupted'}: this stage wrote "
+                 "nothing; earlier outputs are unchanged", "red")
             raise typer.Exit(143 if terminated else 130)
         if isinstance(exc, OSError) and exc.errno in (errno.EPIPE, errno.ENOSPC, errno.EIO):
             # the library wraps its own file errors: this is stdout, closed or full
-            err_console.print(f"[red]cannot write the command's output "
-                              f"({escape(exc.strerror or str(exc))}); the files in "
-                              f"{escape(str(self.out))} are complete (each stage writes all "
-                              "or nothing)[/red]", highlight=False, soft_wrap=True)
+            _say(f"cannot write the command's output ({exc.strerror or str(exc)}); the files "
+                 f"in {self.out} are complete (each stage writes all or nothing)", "red")
             raise typer.Exit(1)
         if self.debug:
             traceback.print_exception(exc)
-        err_console.print(f"[red]internal error: {type(exc).__name__}: {escape(str(exc))}[/red]",
-                          highlight=False, soft_wrap=True)
+        _say(f"internal error: {type(exc).__name__}: {exc}", "red")
         raise typer.Exit(1)
 
     def _fail(self, exc: ApmError):
         if self.debug:
             traceback.print_exception(exc)
         for line in str(exc).splitlines() or [type(exc).__name__]:
-            err_console.print(f"[red]{escape(line)}[/red]", highlight=False, soft_wrap=True)
+            _say(line, "red")
         raise typer.Exit(exc.exit_code)
 
     def show(self, summary: dict):
@@ -279,8 +279,7 @@ class _Run:
             _print_summary(summary)
         # Warnings (a coefficient on its bound, ...) go to stderr in yellow; exit 0.
         for w in summary.get("warnings", []):
-            err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
-                              soft_wrap=True)
+            _say(f"warning: {w}")
 
 
 def _check_writable(out: Path) -> None:
@@ -362,7 +361,7 @@ def _print_fits(summary: dict):
     if "selected" in summary:
         out_console.print(f"prediction stages use: [bold]{summary['selected']}[/bold]")
     for note in summary.get("notes", []):
-        err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False, soft_wrap=True)
+        _say(note)
 
 
 def _print_errors(summary: dict):
@@ -386,7 +385,7 @@ def _print_errors(summary: dict):
     if "throttle" in summary:
         _print_throttle(summary["throttle"])
     for f in summary.get("failures", []) + summary.get("notes", []):
-        err_console.print(f"[yellow]{escape(f)}[/yellow]", highlight=False, soft_wrap=True)
+        _say(f)
 
 
 def _print_throttle(throttle: dict):
@@ -531,8 +530,7 @@ def _warn_extrapolations(summary: dict):
     from .limits import describe
 
     for x in summary.get("extrapolations", []):
-        err_console.print(f"[yellow]extrapolated: {escape(describe(x))}[/yellow]",
-                          highlight=False, soft_wrap=True)
+        _say(f"extrapolated: {describe(x)}")
 
 
 def _run_scenarios(r: _Run, scenario: Path, phase: str, strict: bool, polar: str | None):
@@ -541,7 +539,7 @@ def _run_scenarios(r: _Run, scenario: Path, phase: str, strict: bool, polar: str
 
     summary = scenarios.run(r.case, r.out, scenario, phase, strict, polar)
     for line in summary["warnings"] + summary["failures"]:
-        err_console.print(f"[yellow]{escape(line)}[/yellow]", highlight=False, soft_wrap=True)
+        _say(line)
     if r.as_json:
         r.show(summary)
         return
@@ -722,15 +720,13 @@ def run_all(r: _Run, settings, method: RunMethod, force: bool,
                               f"{row['reason']}", highlight=False, markup=False,
                               style="yellow" if row["status"] == "failed" else None)
         for w in row["warnings"]:
-            err_console.print(f"[yellow]warning: {escape(w)}[/yellow]", highlight=False,
-                              soft_wrap=True)
+            _say(f"warning: {w}")
 
     result = run.run_case(r.case, r.out, settings, methods, force, on_stage,
                           r.ga_progress("GA"), allow_dropped=allow_dropped, strict=strict)
     for line in [summary.failure_line(m, why) for m, why in result["failures"].items()] \
             + summary.identification_warnings(r.out):
-        err_console.print(f"[yellow]warning: {escape(line)}[/yellow]", highlight=False,
-                          soft_wrap=True)
+        _say(f"warning: {line}")
     if r.as_json:
         typer.echo(json.dumps(result, indent=2, default=str))
     elif result["report"] is not None:
@@ -758,7 +754,7 @@ def init_cmd(
     try:
         paths = scaffold.init_case(name, folder or Path(name), force)
     except ApmError as exc:
-        err_console.print(f"[red]{escape(str(exc))}[/red]", highlight=False, soft_wrap=True)
+        _say(str(exc), "red")
         raise typer.Exit(exc.exit_code) from None
     for path in paths:
         out_console.print(f"wrote {path}", highlight=False)
@@ -804,7 +800,7 @@ def export_cmd(
     to: Annotated[Path | None, typer.Option("--to", help="Folder to write.")] = None,
     code: Annotated[str | None, typer.Option("--code", help="BADA aircraft code (4 letters or "
                                              "digits) \\[default: from the case's name].")] = None,
-    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks.")] = False,
+    debug: DebugOpt = False,
 ):
     """Write the APM as BADA 3 files (pyBADA, BlueSky) or OpenAP model files (docs/export.md),
     with the projection error per part in TO/export.json."""
@@ -818,12 +814,12 @@ def export_cmd(
     except ApmError as exc:
         if debug:
             traceback.print_exc()
-        err_console.print(f"[red]{escape(str(exc))}[/red]", highlight=False, soft_wrap=True)
+        _say(str(exc), "red")
         raise typer.Exit(exc.exit_code) from None
     for line in export.summary(rec, to):
         out_console.print(escape(line), highlight=False)
     for note in rec["notes"]:
-        err_console.print(f"[yellow]{escape(note)}[/yellow]", highlight=False)
+        _say(note, soft_wrap=False)
 
 
 from .validate import command as _validate  # noqa: E402, F401  (registers `apm validate`)
