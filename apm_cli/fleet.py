@@ -86,38 +86,14 @@ def run_fleet(
     workers: int | None = None,
     display: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run every stage of every case, for each of ``methods``, on one executor.
-
-    Parameters
-    ----------
-    config_paths
-        Case YAML files (distinct ``case`` names).
-    out_root
-        Build root: a case goes to ``out_root/<case>/``, its paper variant to
-        ``out_root/<case>/paper/``.
-    executor, scheduler
-        Put into every case's GA settings (``settings.replace(executor=...,
-        scheduler=...)``); see :mod:`apm_cli.ga.executors`.
-    methods
-        Any of ``"improved"``, ``"paper"``, run in this order.
-    workers
-        Overrides every profile's ``workers``; with ``executor="dask"`` and
-        no scheduler, the size of the fleet's local cluster (default: all cores).
-    display
-        A rich progress display on stderr (a bar of cases x stages, and one of
-        the GA runs of the current stage).
-
-    Returns
-    -------
-    One dict per case and method: ``config``, ``case``, ``method``, ``out``,
-    ``wall_time_s`` and ``stages`` (each stage's summary, by stage name).
-
-    Raises
-    ------
-    FleetError
-        When a stage fails; its message starts with the config, method and
-        stage, its exit code is the original error's.
-    """
+    """Run every stage of every case (YAML files of distinct ``case`` names), for each
+    of ``methods`` in order, on one executor (``executor``, ``scheduler`` go into every
+    case's GA settings; ``workers`` overrides every profile's, and sizes a local Dask
+    cluster). A case goes to ``out_root/<case>/``, its paper variant to ``.../paper/``;
+    ``display``: rich progress on stderr. Returns one dict per case and method (``config``,
+    ``case``, ``method``, ``out``, ``wall_time_s``, ``stages``: each stage's summary by
+    name). A failing stage raises FleetError, whose message starts with the config, method
+    and stage, with the original error's exit code."""
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
         raise InputError(f"fleet: methods must be among {', '.join(METHODS)}, got {list(methods)}")

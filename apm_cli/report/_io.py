@@ -46,20 +46,10 @@ HISTORY_FILES = ("thrust_history.parquet", "altitude_history.parquet",
 
 
 class Run:
-    """The artefacts of one pipeline (one method) in one folder, read on demand.
-
-    Parameters
-    ----------
-    out : Path
-        The folder the stages wrote into.
-    method : str
-        ``"improved"`` or ``"paper"``.
-    stage_args : str
-        Extra arguments of the remedy, e.g. ``"--method paper --out build/x/paper"``.
-    label : str, optional
-        Which column of the report it is: ``improved``, ``paper`` or ``paper-ga``
-        (the paper method fitted by the paper's GA) [default: ``method``].
-    """
+    """The artefacts of one pipeline (``method``) in the folder ``out``, read on demand.
+    ``stage_args``: the remedy's extra arguments (``"--method paper --out build/x/paper"``);
+    ``label``: the report's column, ``improved``, ``paper`` or ``paper-ga`` (the paper
+    method fitted by the paper's GA) [default: ``method``]."""
 
     TITLES = {"improved": "improved method",
               "paper": "paper method (case's GA profile)",

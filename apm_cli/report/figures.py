@@ -132,15 +132,8 @@ def fig_thrust(improved: Run, paper: Run | None) -> Figure:
     h_all = np.unique(r["altitude_ft"])
     shown = h_all[np.isclose(np.mod(h_all, 5000.0), 0.0)] if h_all.size > 10 else h_all
     colour = _colourbar(fig, ax, shown, "viridis", "Altitude [ft]")
-    for run in runs:
-        rr = run.parquet("thrust_residuals.parquet")
-        for h in shown:
-            m = rr["altitude_ft"] == h
-            o = np.argsort(rr["mach"][m])
-            if run is improved:
-                ax.plot(rr["mach"][m][o], rr["thrust_lbf"][m][o], ".", color=colour(h), ms=4)
-            ax.plot(rr["mach"][m][o], rr["thrust_model_lbf"][m][o], color=colour(h),
-                    ls=STYLE[run.method]["ls"], lw=1.2)
+    _lines_per_group(ax, runs, "thrust_residuals.parquet", "altitude_ft", shown, "mach",
+                     "thrust_lbf", "thrust_model_lbf", colour, lw=1.2)
     _label(ax, "Mach number [-]", f"Thrust per engine, {ref} [lbf]",
            f"Fig. 1: {ref} thrust table and Eq. (4) model", fontsize=10)
     _method_legend(ax, runs, "thrust table")
@@ -178,15 +171,8 @@ def fig_altitude_climb(improved: Run, paper: Run | None) -> Figure:
     fig, (ax,) = _fig()
     weights = np.unique(d["weight_kg"])
     colour = _colourbar(fig, ax, weights, "viridis", "Initial weight [kg]")
-    for run in runs:
-        r = run.parquet("altitude_climb_residuals.parquet")
-        for w in weights:
-            m = r["weight_kg"] == w
-            o = np.argsort(r["time_min"][m])
-            if run is improved:
-                ax.plot(r["time_min"][m][o], r["altitude_ft"][m][o], ".", color=colour(w), ms=4)
-            ax.plot(r["time_min"][m][o], r["altitude_model_ft"][m][o], color=colour(w),
-                    ls=STYLE[run.method]["ls"], lw=1.0)
+    _lines_per_group(ax, runs, "altitude_climb_residuals.parquet", "weight_kg", weights,
+                     "time_min", "altitude_ft", "altitude_model_ft", colour, lw=1.0)
     _crossover(ax, improved, "climb")
     _label(ax, "Time to climb [min]", "Altitude [ft]",
            "Fig. 2: altitude vs time to climb (table, altitude models)")
@@ -204,6 +190,25 @@ def fig_altitude_descent(improved: Run, paper: Run | None) -> Figure:
            "Fig. 6: altitude vs time to descend (table, altitude models)")
     _legend_coloured(ax, runs)
     return fig
+
+
+def _groups(d: dict, by: str, values, key: str):
+    """Per value ``v`` of ``values``: ``v`` and the rows of ``d`` with ``d[by] == v``, in
+    ``d[key]`` order (one line of a figure)."""
+    for v in values:
+        rows = np.flatnonzero(d[by] == v)
+        yield v, rows[np.argsort(d[key][rows])]
+
+
+def _lines_per_group(ax, runs: list[Run], name: str, by: str, values, x: str, y: str,
+                     y_model: str, colour, lw: float) -> None:
+    """Per value of ``by``: the table's points (``runs[0]``'s) and each run's model line."""
+    for run in runs:
+        d = run.parquet(name)
+        for v, i in _groups(d, by, values, x):
+            if run is runs[0]:
+                ax.plot(d[x][i], d[y][i], ".", color=colour(v), ms=4)
+            ax.plot(d[x][i], d[y_model][i], color=colour(v), ls=STYLE[run.method]["ls"], lw=lw)
 
 
 def _table_and_models(ax, runs: list[Run], name: str, x: str, y: str, y_model: str, ms=6,
@@ -252,11 +257,8 @@ def _polar_panel(fig, ax, run: Run, colour):
     d = run.parquet("drag_fit.parquet")
     sel = run.selected_polar
     ax.scatter(d["cl"], d["cd_derived"], c=[colour(m) for m in d["mach"]], s=10)
-    for h in np.unique(d["altitude_ft"]):
-        m = d["altitude_ft"] == h
-        o = np.argsort(d["cl"][m])
-        ax.plot(d["cl"][m][o], d[f"cd_{sel}"][m][o], color=colour(np.mean(d["mach"][m])),
-                lw=1.0)
+    for _, i in _groups(d, "altitude_ft", np.unique(d["altitude_ft"]), "cl"):
+        ax.plot(d["cl"][i], d[f"cd_{sel}"][i], color=colour(np.mean(d["mach"][i])), lw=1.0)
     _label(ax, "Lift coefficient C_L [-]", "Drag coefficient C_D [-]",
            f"{run.method} method: derived (dots), {sel.upper()} (lines)", fontsize=10)
 
@@ -288,10 +290,8 @@ def fig_climb_trajectories(improved: Run, paper: Run | None) -> Figure:
         ax.plot(d["time_min"][m], d["altitude_ft"][m], ".", color=colour(w), ms=4)
     for run in runs:
         p = run.parquet("climb_prediction.parquet")
-        for w in weights:
-            m = p["weight_kg"] == w
-            o = np.argsort(p["altitude_ft"][m])
-            ax.plot(p["time_pred_min"][m][o], p["altitude_ft"][m][o], color=colour(w),
+        for w, i in _groups(p, "weight_kg", weights, "altitude_ft"):
+            ax.plot(p["time_pred_min"][i], p["altitude_ft"][i], color=colour(w),
                     ls=STYLE[run.method]["ls"], lw=1.0)
         st = STYLE[run.method]
         ax2.plot(p["error_pct"], p["altitude_ft"], st["marker"], color=st["color"], ms=3,
@@ -457,10 +457,8 @@ def fig_drag_truth(improved: Run, paper: Run | None) -> Figure | None:
     fig, (ax, ax2) = _fig(DOUBLE, 2)
     d = improved.parquet("drag_fit.parquet")
     # The truth on top, in black: coloured thin lines vanished under the markers.
-    for h in np.unique(d["altitude_ft"]):
-        m = d["altitude_ft"] == h
-        o = np.argsort(d["cl"][m])
-        ax.plot(d["cl"][m][o], d["cd_truth"][m][o], color="k", lw=1.6, zorder=3)
+    for _, i in _groups(d, "altitude_ft", np.unique(d["altitude_ft"]), "cl"):
+        ax.plot(d["cl"][i], d["cd_truth"][i], color="k", lw=1.6, zorder=3)
     for run in runs:
         f = run.parquet("drag_fit.parquet")
         st = STYLE[run.method]
@@ -494,10 +492,8 @@ def fig_thrust_truth(improved: Run, paper: Run | None) -> Figure | None:
     fig, (ax,) = _fig()
     weights = np.unique(pts["weight_kg"])
     colour = _colourbar(fig, ax, weights, "viridis", "Initial weight [kg]")
-    for w in weights:
-        m = pts["weight_kg"] == w
-        o = np.argsort(pts["altitude_ft"][m])
-        ax.plot(pts["altitude_ft"][m][o], n_to_lbf(pts["thrust_truth_n"][m][o]) / count, ".",
+    for w, i in _groups(pts, "weight_kg", weights, "altitude_ft"):
+        ax.plot(pts["altitude_ft"][i], n_to_lbf(pts["thrust_truth_n"][i]) / count, ".",
                 color=colour(w), ms=4)
     o = np.argsort(pts["altitude_ft"])
     ax.plot(pts["altitude_ft"][o], n_to_lbf(pts["thrust_n"][o]) / count, "k-", lw=1.4,

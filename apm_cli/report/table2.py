@@ -52,19 +52,10 @@ def _number(x, where: str, path: Path, positive: bool = False) -> float:
 
 
 def load_paper_table(path: Path) -> dict:
-    """The paper's Table 2 (and section 6's error figures) from ``table2.yaml``.
-
-    Returns
-    -------
-    dict
-        ``{"rows": {name: row}, "errors": {...}, "path": Path}``.
-
-    Raises
-    ------
-    InputError
-        If the file is missing, not YAML, or a row is missing, unknown,
-        duplicated or has a non-positive MSE; the message names the file.
-    """
+    """The paper's Table 2 (and section 6's error figures) from ``table2.yaml``:
+    ``{"rows": {name: row}, "errors": {...}, "path": Path}``. An InputError naming the
+    file if it is missing, not YAML, or a row is missing, unknown, duplicated or has a
+    non-positive MSE."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: paper Table 2 file not found")
@@ -210,23 +201,9 @@ def truth_rows(run: Run, paper: dict, engine_count: int) -> list[dict]:
 
 def check_table2(rows: list[dict], factor: float,
                  per_row: dict[str, float] | None = None) -> list[dict]:
-    """The rows whose MSE exceeds the paper's by more than the allowed ratio.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Table 2 rows with ``name`` and ``ratio`` (ours / paper).
-    factor : float
-        Allowed ratio for every row not in ``per_row``.
-    per_row : dict, optional
-        Allowed ratio per row name (e.g. ``case.table2_factors``).
-
-    Returns
-    -------
-    list of dict
-        The failing rows (each with an ``allowed`` key added); empty = pass.
-        A row without a finite ratio fails.
-    """
+    """The rows (with ``name`` and ``ratio``, ours / paper) whose ratio exceeds the
+    allowed one: ``per_row``'s for its name (``case.table2_factors``), else ``factor``.
+    Each failing row gets an ``allowed`` key; a row without a finite ratio fails."""
     per_row = per_row or {}
     failing = []
     for row in rows:
