@@ -95,9 +95,7 @@ def extrapolations(ranges: list[FittedRange], used: dict, isa_deviation_k: float
 
 
 def _num(x: float, unit: str) -> str:
-    if unit == "ft":
-        return f"{x:,.0f}"
-    if unit == "kg":
+    if unit in ("ft", "kg"):
         return f"{x:,.0f}"
     if unit == "K":
         return f"{x:+g}"

@@ -296,14 +296,7 @@ def fig_climb_trajectories(improved: Run, paper: Run | None) -> Figure:
         st = STYLE[run.method]
         ax2.plot(p["error_pct"], p["altitude_ft"], st["marker"], color=st["color"], ms=3,
                  ls="none", label=f"{run.method} method")
-    _crossover(ax, improved, "climb")
-    _label(ax, "Time to climb [min]", "Altitude [ft]",
-           "Trajectories: table (dots), APM (lines)", fontsize=10)
-    _method_legend(ax, runs, loc="lower right")
-    _pct_panel(ax2, improved, "climb", "Time-to-climb error, (APM - table) / table [%]",
-               "Percent error, all weights")
-    fig.suptitle("Fig. 5: actual and APM climb trajectories")
-    return fig
+    return _trajectory_axes(fig, ax, ax2, improved, runs, "climb")
 
 
 def fig_descent_trajectory(improved: Run, paper: Run | None) -> Figure:
@@ -319,13 +312,20 @@ def fig_descent_trajectory(improved: Run, paper: Run | None) -> Figure:
                 lw=1.4)
         ax2.plot(p["error_pct"][o], p["altitude_ft"][o], color=st["color"], ls=st["ls"],
                  marker=st["marker"], ms=4, label=f"{run.method} method")
-    _crossover(ax, improved, "descent")
-    _label(ax, "Time to descend [min]", "Altitude [ft]",
-           "Trajectory: table (dots), APM (lines)", fontsize=10)
-    _legend_coloured(ax, runs, loc="lower right")
-    _pct_panel(ax2, improved, "descent", "Time-to-descend error, (APM - table) / table [%]",
-               "Percent error")
-    fig.suptitle("Fig. 7: actual and APM descent trajectories")
+    return _trajectory_axes(fig, ax, ax2, improved, runs, "descent")
+
+
+def _trajectory_axes(fig, ax, ax2, improved: Run, runs: list[Run], phase: str) -> Figure:
+    """The labels of Figs. 5 and 7: trajectories (left), percent error (right)."""
+    climb = phase == "climb"
+    verb = "climb" if climb else "descend"
+    _crossover(ax, improved, phase)
+    _label(ax, f"Time to {verb} [min]", "Altitude [ft]",
+           f"Trajector{'ies' if climb else 'y'}: table (dots), APM (lines)", fontsize=10)
+    (_method_legend if climb else _legend_coloured)(ax, runs, loc="lower right")
+    _pct_panel(ax2, improved, phase, f"Time-to-{verb} error, (APM - table) / table [%]",
+               "Percent error" + (", all weights" if climb else ""))
+    fig.suptitle(f"Fig. {5 if climb else 7}: actual and APM {phase} trajectories")
     return fig
 
 
