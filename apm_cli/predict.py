@@ -344,14 +344,21 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                  else fuel.descent_kg_s(h_m))
     sign = 1.0 if leg.climb else -1.0
 
-    def evaluate(m, iterations=4):
-        state = replace(const, mass_kg=m)
-        rate, cl, _, thrust = rates(state, beta, models.polar, models.wing_area_m2, sign, poly,
+    def evaluate(m, iterations=4, rows=None):
+        st, b, pl, tm = const, beta, poly, terms
+        if rows is not None and np.ndim(const.thrust_full_n) == 2:  # per-row models (bands)
+            st = replace(const, thrust_full_n=const.thrust_full_n[rows])
+            b = beta[rows] if np.ndim(beta) == 2 else beta
+            pl = models.polar.rows(rows).cl_polynomial(const.mach, const.altitude_ft)
+            if fuel is not None and leg.climb:
+                tm = fuel.climb_terms(b * st.thrust_full_n, const.mach, h_m)
+        state = replace(st, mass_kg=m)
+        rate, cl, _, thrust = rates(state, b, models.polar, models.wing_area_m2, sign, pl,
                                     iterations)
         ff = None
         if fuel is not None:
-            ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, terms) if leg.climb
-                  else np.broadcast_to(terms, rate.shape))
+            ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
+                  else np.broadcast_to(tm, rate.shape))
         return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff]
 
     start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
@@ -416,7 +423,7 @@ def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
         slope = None if slope is None else slope[keep]
         mass[active] = m[keep] + step[keep]
         iterations = 4 if k >= COARSE_PASSES else COARSE_ITERATIONS
-        for j, x in enumerate(evaluate(mass[active], iterations)):
+        for j, x in enumerate(evaluate(mass[active], iterations, active)):
             if x is not None:
                 out[j][active] = x
     return out

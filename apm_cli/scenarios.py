@@ -47,8 +47,8 @@ import numpy as np
 
 from . import artefacts as art
 from . import atmosphere as isa
+from . import bands, limits, lineage, plausibility, predict, store
 from . import isa_deviation as dev
-from . import limits, lineage, plausibility, predict, store
 from .config import load_yaml
 from .errors import ConfigError, InputError
 from .models import physical as phys
@@ -560,7 +560,7 @@ def _scenario_columns(models, sc, start, lg, m_lv, fl) -> dict:
     columns = {k: np.asarray(v, dtype=float).ravel()[keep_flat] for k, v in cols.items()}
     used = predict.used_states(fl, [(st, np.where(flight_order(keep), cl, np.nan))])
     used["weight_kg"] = full(m_asc)[keep]
-    return {"columns": columns, "stops": stops, "flight": fl,
+    return {"columns": columns, "stops": stops, "flight": fl, "keep": keep,
             "extrapolations": limits.extrapolations(_ranges(models, sc), used,
                                                     sc.isa_deviation_k)}
 
@@ -599,9 +599,10 @@ def time_stats(columns: dict) -> dict | None:
 
 # The build artefacts a scenario run flies: recorded in its manifest, so that the report
 # shows only scenario outputs made from the build they sit in.
-BUILD_INPUTS = {"climb": ("thrust.json", "drag.json", "fuel.json", "identification.json"),
+BUILD_INPUTS = {"climb": ("thrust.json", "drag.json", "fuel.json", "identification.json",
+                          "bands.json"),
                 "descent": ("thrust.json", "drag.json", "fuel.json", "identification.json",
-                            "descent_errors.json")}
+                            "bands.json", "descent_errors.json")}
 STAGE = "scenarios"
 
 
@@ -625,7 +626,10 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     tables: dict = {}
     items = [(sc, _reference(sc, np.sort(np.asarray(sc.levels_ft, dtype=float)), tables)
               if sc.reference is not None else None) for sc in scenarios]
+    band_record = bands.load(out) if bands.applies(case, models) else None
     for (sc, start), res in zip(items, predict_scenarios(models, items), strict=True):
+        band = (None if band_record is None else
+                bands.scenario_bands(models, sc, start, res, band_record))
         for x in res["extrapolations"]:
             warnings.append(f"scenario {sc.name}: outside the fitted range: {limits.describe(x)}")
         entry = {"scenario": sc.name, "phase": sc.phase, "method": case.method,
@@ -643,6 +647,8 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
                  "stats": time_stats(res["columns"]), "stops": res["stops"],
                  "extrapolations": res["extrapolations"], "file": f"{sc.name}.parquet",
                  "csv": f"{sc.name}.csv", "last_level": last_level(res["columns"])}
+        if band is not None:
+            entry["bands"] = band
         results.append((entry, res["columns"]))
     if strict and warnings:
         raise InputError(f"--strict: {len(warnings)} extrapolation(s); first: {warnings[0]}")

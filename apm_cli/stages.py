@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, ga, identify, limits, lineage, physics, predict, store
+from . import __version__, bands, ga, identify, limits, lineage, physics, predict, store
 from . import artefacts as art
 from . import atmosphere as isa
 from .columns import missing_column_warnings
@@ -387,14 +387,18 @@ def identification(case: Case, out: Path, started: float, inputs: list) -> dict:
     reference = store.load_reference_thrust(case, out)
     settings = identify.settings_for(case)
     sources = identify.case_tables(case)  # read once, for the fit and the table study
-    fit = identify.fit(identify.case_problem(case, reference, settings, sources[0].table,
-                                             sources[1].table, sources[2:]))
+    problem = identify.case_problem(case, reference, settings, sources[0].table,
+                                    sources[1].table, sources[2:])
+    fit = identify.fit(problem)
     record = {"stage": "derive-drag", "model": "joint identification", "method": case.method,
               **identify.record(fit),
               # what each extra table adds (a few fits of ~20 ms; docs/identification.md)
               "table_effects": identify.table_effects(case, reference, settings, sources, fit),
               "provenance": art.provenance(case.path, inputs, started)}
     art.write_json(out / "identification.json", record)
+    # the prediction bands' ensemble (apm_cli/bands.py)
+    art.write_json(out / "bands.json", {**bands.build(case, problem, fit),
+                                        "provenance": record["provenance"]})
     return record
 
 
@@ -730,6 +734,8 @@ def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None 
     table = art.read_table(case.data.climb, "climb")
     model = predict.ClimbModel.from_stage(case, out, form)
     result = predict.predict_climb(case, model, table)
+    record = bands.load(out) if bands.applies(case, model) else None
+    band = None if record is None else bands.table_bands(case, model, table, record, result)
     if strict and result["failures"]:
         raise predict.PredictionError("; ".join(result["failures"]))
     summary = {"stage": "predict-climb", "method": case.method, "polar": model.polar.form,
@@ -738,8 +744,11 @@ def predict_climb(case: Case, out: Path, strict: bool = False, form: str | None 
                "notes": result["notes"],
                "extrapolations": limits.climb_table(model, result["used"]),
                "warnings": missing_column_warnings(case, "climb", table, case.data.climb)}
+    if band is not None:
+        summary["bands"] = band
     if write:
-        inputs = [case.data.climb, out / "drag.json", out / "thrust.json"]
+        inputs = [case.data.climb, out / "drag.json", out / "thrust.json",
+                  *([out / "bands.json"] if band is not None else [])]
         if model.fuel is not None:
             inputs.append(out / "fuel.json")
         meta = {**summary, "provenance": art.provenance(case.path, inputs, started)}
@@ -761,6 +770,9 @@ def predict_descent(case: Case, out: Path, settings, strict: bool = False, progr
     else:
         throttle, thr_record, res = throttlem.fit_or_fix(case, model, table, settings, progress)
     result = predict.predict_descent(case, model, table, throttle)
+    record = bands.load(out) if bands.applies(case, model) else None
+    band = (None if record is None else
+            bands.table_bands(case, model, table, record, result, throttle))
     if strict and result["failures"]:
         raise predict.PredictionError("; ".join(result["failures"]))
     summary = {"stage": "predict-descent", "method": case.method, "polar": model.polar.form,
@@ -770,8 +782,11 @@ def predict_descent(case: Case, out: Path, settings, strict: bool = False, progr
                "extrapolations": limits.descent_table(model, result["used"], throttle, table),
                "warnings": bound_warnings(thr_record) + missing_column_warnings(
                    case, "descent", table, case.data.descent)}
+    if band is not None:
+        summary["bands"] = band
     if write:
-        inputs = [case.data.descent, out / "drag.json", out / "thrust.json"]
+        inputs = [case.data.descent, out / "drag.json", out / "thrust.json",
+                  *([out / "bands.json"] if band is not None else [])]
         if model.fuel is not None:
             inputs.append(out / "fuel.json")
         meta = {**summary, "weight_kg": model.weight_kg,

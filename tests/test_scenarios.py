@@ -55,7 +55,7 @@ def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, 
     ])
     out = tmp_path / "out"
     for name in ("thrust.json", "drag.json", "altitude_climb.json", "descent_errors.json",
-                 "fuel.json", "identification.json"):
+                 "fuel.json", "identification.json", "bands.json"):
         (out / name).parent.mkdir(parents=True, exist_ok=True)
         (out / name).write_bytes((b.out / name).read_bytes())
     shutil.copytree(b.out / ".apm", out / ".apm")  # the stages' manifests (lineage)
@@ -72,6 +72,8 @@ def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, 
 
     eq = np.testing.assert_array_equal
     eq(start("time_min") + climb["time_pred_min"], table["time_pred_min"])
+    for col in ("time_pred_p05_min", "time_pred_p95_min"):  # the same band (issue 26)
+        np.testing.assert_allclose(start("time_min") + climb[col], table[col], rtol=1e-9)
     eq(start("fuel_kg") + climb["fuel_pred_kg"], table["fuel_pred_kg"])
     eq(start("distance_nm") + climb["distance_pred_nm"], table["distance_pred_nm"])
     eq(climb["weight_kg"], start("mass_kg"))

@@ -33,7 +33,7 @@ from .. import artefacts as art
 from .. import summary
 from .. import truth as truthm
 from ..errors import InputError
-from . import analysis, columns, figures, html, offtable, validation
+from . import analysis, calibration, columns, figures, html, offtable, validation
 from . import fuel as fuel_report
 from . import identification as ident_report
 from . import table2 as t2
@@ -159,6 +159,8 @@ def build(case, out: Path, table2_path: Path | None = None) -> dict:
     extra = offtable.build(runs, report_dir)  # Off-table and Extrapolation sections
     vmd, vhtml = validation.build(out, report_dir)  # recorded flights (apm validate)
     extra.markdown, extra.html = extra.markdown + vmd, extra.html + vhtml
+    cmd, chtml = calibration.build(improved, offtable.summaries(runs)[0], report_dir)  # bands
+    extra.markdown, extra.html = extra.markdown + cmd, extra.html + chtml
     errors_text = (analysis.markdown(case, time_rows, rate_rows, crossover, table2["columns"])
                    + fuel_report.markdown(fuel_report.error_rows(runs)))
     if truth_rows:

@@ -1,0 +1,436 @@
+"""90 % prediction bands from the joint identification (issue 26; docs/identification.md).
+
+The band says what the training tables do not determine; it is built from the
+identification alone, never from the errors against a table or a held-out scenario:
+
+- *structural* members: the identification refitted with alternative forms that fit the
+  training tables about as well (the idle prior's centre moved by -/+ its sigma; the
+  thrust correction with / without its Mach slope: another reference-engine Mach shape);
+- *parameter* uncertainty of each member: the linearised covariance of its weighted
+  least squares, ``s^2 (J'J)^-1`` over the free parameters (those not held by a bound),
+  J the identification's own Jacobian (its weighting and prior row), ``s^2`` the data
+  residual variance ``RSS / (n - p)``, times ``(1 + rho) / (1 - rho)``, rho the lag-1
+  correlation of the residual along each table (a smooth model error is not n
+  independent errors: n / that factor is the effective number of rows); ``DRAWS``
+  Gaussian draws per member (fixed seed), clipped to the identification's bounds;
+- the reference engine's Mach shape off the training climb schedule: the climb table
+  holds one Mach number per altitude, so a thrust factor ``1 + a (M - M_climb(h))`` fits
+  it exactly for any ``a``; each draw takes ``a`` uniform in +-``MACH_SHAPE_PER_MACH``;
+- the temperature law (BADA 3's corner and lapse, models/thrust_temperature.py) drawn
+  uniformly over its prior range when no training table is off ISA (it changes only
+  predictions warmer than the corner).
+
+``bands.json`` (written by derive-drag next to identification.json) holds every member's
+models; :func:`ensemble` stacks them so that :func:`apm_cli.predict.fly` flies the whole
+ensemble in one call (rows = members x weights). The band is the 5th..95th percentile
+over the members, per output level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import identify, predict
+from .models import physical as phys
+
+DRAWS = 12          # covariance draws per structural member
+SEED = 2026
+RHO_MAX = 0.95
+# The spread of d ln T / dM at fixed altitude between turbofan types (the lapse with Mach
+# falls with the bypass ratio: about -0.3 .. -0.8 per Mach in climb): +- half its range.
+MACH_SHAPE_PER_MACH = 0.25
+LAPSE_RANGE = (0.5, 1.5)   # x the case's lapse per K: BADA 3 jets span about this
+CORNER_RANGE_K = 5.0       # +- K about the case's corner
+QUANTITIES = (("time", "time_pred_min", "min"), ("fuel", "fuel_pred_kg", "kg"),
+              ("distance", "distance_pred_nm", "nm"))
+
+
+def structures(settings: identify.Settings) -> list[tuple[str, identify.Settings]]:
+    """The identification's form and the alternatives the tables cannot tell apart."""
+    out = [("identified", settings)]
+    if settings.idle_prior is not None and settings.idle_fixed is None:
+        f0, sig = settings.idle_prior
+        out += [(f"idle prior {f0 + d * sig:.3f}", replace(settings, idle_prior=(f0 + d * sig,
+                                                                                sig)))
+                for d in (-1.0, 1.0)]
+    out.append(("Mach slope " + ("off" if settings.mach_term else "on"),
+                replace(settings, mach_term=not settings.mach_term)))
+    return out
+
+
+def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(free mask, covariance of the free parameters, its record) of a fit (module docs)."""
+    p, theta = fit_.problem, fit_.theta
+    lo, hi = p.bounds()
+    tol = 1e-9 * np.maximum(1.0, np.abs(lo)), 1e-9 * np.maximum(1.0, np.abs(hi))
+    free = fit_.free & ~((theta <= lo + tol[0]) | (theta >= hi - tol[1]))
+    n, k = p.n_data(), int(free.sum())
+    r = p.residual(theta)[:n]
+    ends = np.cumsum([x.size for x in p.rows])
+    nxt = np.ones(n - 1, dtype=bool)
+    nxt[ends[:-1] - 1] = False  # no pair across two tables
+    rho = float(np.clip(np.sum(r[:-1][nxt] * r[1:][nxt]) / np.sum(r ** 2), 0.0, RHO_MAX))
+    inflation = (1 + rho) / (1 - rho)
+    s2 = float(np.sum(r ** 2) / max(n - k, 1)) * inflation
+    scale = p.typical(theta)[free]
+    J = p.jacobian(theta)[:, free] * scale  # scaled: C_D0 and c_wave differ by 1e4
+    cov = s2 * np.linalg.pinv(J.T @ J) * np.outer(scale, scale)
+    names = [nm for nm, f in zip(p.names, free, strict=True) if f]
+    return free, cov, {"n": n, "free": names, "residual_lag1_correlation": rho,
+                       "variance_inflation": inflation, "residual_sigma_ft_min": float(np.sqrt(s2)),
+                       "sigma": dict(zip(names, map(float, np.sqrt(np.diag(cov))),
+                                         strict=True))}
+
+
+def member_record(p: identify.Problem, theta, label: str, part: str, temp,
+                  mach_shape: float = 0.0) -> dict:
+    nk = len(p.knots_ft)
+    pol = p.polar(theta)
+    return {"label": label, "part": part,
+            "thrust_correction": {"knots_ft": list(p.knots_ft),
+                                  "values": [float(x) for x in theta[:nk]],
+                                  "mach_slope": float(theta[nk]) if p.settings.mach_term else 0.0,
+                                  "mach_ref": p.mach_ref},
+            "polar": {"cd0": list(pol.cd0), "k": list(pol.k), "c_wave": pol.c_wave},
+            "idle_altitude_ft": list(p.idle_knots_ft or p.idle_range_ft),
+            "idle_values": [float(x) for x in theta[-p.n_idle:]],
+            "temperature": {"corner_k": temp[0], "lapse_per_k": temp[1]},
+            "mach_shape_per_mach": mach_shape}
+
+
+def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
+    """bands.json's content: the ensemble's members (the identified fit first)."""
+    rng = np.random.default_rng(SEED)
+    corner, lapse = case.engines.temperature_corner_k, case.engines.temperature_lapse_per_k
+    warm = any(abs(getattr(t, "isa_deviation_k", 0.0) or 0.0) > 0 for t in case.data.training)
+    members, records = [], []
+    for label, s in structures(problem.settings):
+        f = point if label == "identified" else identify.fit(replace(problem, settings=s))
+        free, cov, rec = covariance(f)
+        lo, hi = f.problem.bounds()
+        rec.update(label=label, rms_ft_min=f.problem.data_rms_ft_min(f.theta))
+        records.append(rec)
+        draws = rng.multivariate_normal(np.zeros(int(free.sum())), cov, DRAWS,
+                                        method="eigh")
+        part = "parameters" if label == "identified" else label
+        members.append(member_record(f.problem, f.theta, label, part, (corner, lapse)))
+        for d in draws:
+            th = f.theta.copy()
+            th[free] += d
+            temp = (corner, lapse) if warm else (
+                float(corner + CORNER_RANGE_K * rng.uniform(-1, 1)),
+                float(lapse * rng.uniform(*LAPSE_RANGE)))
+            members.append(member_record(f.problem, np.clip(th, lo, hi), label, part, temp,
+                                         float(MACH_SHAPE_PER_MACH * rng.uniform(-1, 1))))
+    return {"stage": "derive-drag", "construction": __doc__.split("\n\n")[1],
+            "percentiles": [5, 95], "draws_per_structure": DRAWS, "seed": SEED,
+            "temperature_law": ("identified by the warm training tables" if warm else
+                                {"corner_k": [corner - CORNER_RANGE_K, corner + CORNER_RANGE_K],
+                                 "lapse_per_k": [lapse * LAPSE_RANGE[0],
+                                                 lapse * LAPSE_RANGE[1]]}),
+            "mach_shape_per_mach": [-MACH_SHAPE_PER_MACH, MACH_SHAPE_PER_MACH],
+            "climb_schedule": dataclasses.asdict(case.climb_schedule),
+            "structures": records, "members": members}
+
+
+# --- the ensemble as models predict.fly takes -----------------------------------------------
+
+
+@dataclass(frozen=True)
+class EnsembleThrust:
+    """The reference engine x each member's correction: thrust (R, K), rows = members x
+    ``repeat`` (the weights)."""
+
+    base: object
+    members: tuple
+    repeat: int = 1
+    schedule: object = None  # the training climb's SpeedSchedule (the Mach shape's zero)
+
+    @property
+    def breaks_ft(self):
+        return self.base.breaks_ft
+
+    def thrust_n(self, mach, altitude_m, throttle=1.0, allow_extrapolation=False):
+        t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
+        h_ft = predict.m_to_ft(np.asarray(altitude_m, dtype=float))
+        dm = np.asarray(mach, dtype=float) - self.schedule.mach_number(altitude_m)
+        corr = np.stack([phys.thrust_correction(h_ft, mach, c["values"], c["knots_ft"],
+                                                c["mach_slope"], c["mach_ref"])
+                         * (1.0 + m["mach_shape_per_mach"] * dm)
+                         for m in self.members for c in [m["thrust_correction"]]])
+        return t * np.repeat(corr, self.repeat, axis=0)
+
+    def __getattr__(self, name):
+        if name == "base":
+            raise AttributeError(name)
+        return getattr(self.base, name)
+
+
+@dataclass(frozen=True)
+class EnsemblePolar:
+    """Each member's parabolic polar + Korn/Lock wave term, per row (R, 1) coefficients."""
+
+    point: phys.PhysicalPolar  # the identified polar: Mach range and wing geometry
+    coef: np.ndarray           # (R, 5): cd0_lo, cd0_hi, k_lo, k_hi, c_wave
+    form: str = "physical"
+
+    def cd(self, cl, mach, altitude_ft=None, allow_extrapolation=False):
+        p = self.point
+        u = phys.mach_fraction(mach, p.mach_range)
+        c = [self.coef[:, i:i + 1] for i in range(5)]
+        wave = phys.wave_drag_coefficient(mach, cl, 1.0, p.sweep_rad, p.thickness_to_chord,
+                                          p.technology_factor)
+        return (c[0] + (c[1] - c[0]) * u + (c[2] + (c[3] - c[2]) * u) * cl ** 2
+                + c[4] * wave)
+
+    def cl_polynomial(self, mach, altitude_ft=None):
+        m = np.asarray(mach, dtype=float)
+        return lambda cl: self.cd(cl, m)
+
+    def rows(self, idx) -> EnsemblePolar:
+        return replace(self, coef=self.coef[idx])
+
+
+@dataclass(frozen=True)
+class EnsembleIdle:
+    """Each member's idle fraction of the maximum climb thrust, (R, K)."""
+
+    members: tuple
+    repeat: int = 1
+
+    def __call__(self, altitude_ft):
+        return np.repeat(np.stack([phys.IdleSchedule(tuple(m["idle_altitude_ft"]),
+                                                     tuple(m["idle_values"]))(altitude_ft)
+                                   for m in self.members]), self.repeat, axis=0)
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    thrust: EnsembleThrust
+    polar: EnsemblePolar
+    wing_area_m2: float
+    throttle: EnsembleIdle
+    temperature: np.ndarray  # (R, 2): corner_k, lapse_per_k
+    parts: tuple             # each member's part (what it varies)
+    size: int                # members
+
+
+def ensemble(record: dict, base_thrust, point_polar, wing_area_m2: float,
+             repeat: int = 1) -> Ensemble:
+    """The members of bands.json as one set of models, each member ``repeat`` times
+    (rows member-major: row = member * repeat + weight)."""
+    ms = tuple(record["members"])
+    coef = np.array([[*m["polar"]["cd0"], *m["polar"]["k"], m["polar"]["c_wave"]]
+                     for m in ms])
+    temp = np.array([[m["temperature"]["corner_k"], m["temperature"]["lapse_per_k"]]
+                     for m in ms])
+    base = getattr(base_thrust, "base", base_thrust)
+    from .schedule import SpeedSchedule
+
+    sched = SpeedSchedule(**record["climb_schedule"])
+    return Ensemble(EnsembleThrust(base, ms, repeat, sched), EnsemblePolar(point_polar,
+                                                                   np.repeat(coef, repeat, 0)),
+                    wing_area_m2, EnsembleIdle(ms, repeat), np.repeat(temp, repeat, 0),
+                    tuple(m["part"] for m in ms), len(ms))
+
+
+def fly(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=False,
+        isa_deviation_k: float | None = None):
+    """Every member at every weight in one :func:`predict.fly` call: integrals (M, W, L)
+    (time [min] from the lowest level, fuel [kg], distance [NM]) in ascending levels."""
+    from .models.thrust_temperature import thrust_temperature_factor
+
+    m_lv = np.asarray(mass_levels_kg, dtype=float)
+    W = m_lv.shape[0]
+    leg = replace(leg, throttle=None if leg.climb else ens.throttle)
+    if isa_deviation_k:  # each member's temperature law
+        leg = replace(leg, thrust_factor=thrust_temperature_factor(
+            isa_deviation_k, ens.temperature[:, :1], ens.temperature[:, 1:]))
+    fl = predict.fly(ens, leg, np.tile(m_lv, (ens.size,) + (1,) * (m_lv.ndim - 1)), fuel,
+                     fuel_mass)
+    t, f, d = predict.integrals(fl)
+    shape = (ens.size, W, -1)
+    return t.reshape(shape), None if f is None else f.reshape(shape), d.reshape(shape)
+
+
+def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(p05, p95) over the members (axis 0); NaN where most members stop."""
+    with np.errstate(invalid="ignore"), __import__("warnings").catch_warnings():
+        __import__("warnings").simplefilter("ignore", RuntimeWarning)
+        lo, hi = np.nanpercentile(values, [5, 95], axis=0)
+    bad = np.mean(np.isnan(values), axis=0) > 0.5
+    return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
+
+
+def driver(values: np.ndarray, parts: tuple, idx) -> str:
+    """The part whose members stray furthest from the ensemble median at ``idx``."""
+    v = values[(slice(None), *idx)] if isinstance(idx, tuple) else values[:, idx]
+    med = np.nanmedian(v)
+    spread = {}
+    for part, x in zip(parts, v, strict=True):
+        if np.isfinite(x):
+            spread[part] = max(spread.get(part, 0.0), abs(float(x) - med))
+    return max(spread, key=spread.get) if spread else "none"
+
+
+def stats(columns: dict, parts_spread: dict | None = None) -> dict:
+    """Band statistics of prediction columns: median and max half-width [% of the
+    predicted value] per quantity, where the widest time band is, and the fraction of
+    the reference (``time_min``) inside the band (start levels excluded)."""
+    out = {}
+    for q, col, unit in QUANTITIES:
+        lo, hi = columns.get(f"{q}_pred_p05_{unit}"), columns.get(f"{q}_pred_p95_{unit}")
+        if lo is None or col not in columns:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hw = 50.0 * (hi - lo) / np.abs(columns[col])
+        ok = np.isfinite(hw)
+        if not ok.any():
+            continue
+        i = int(np.flatnonzero(ok)[np.argmax(hw[ok])])
+        out[q] = {"median_half_width_pct": float(np.median(hw[ok])),
+                  "max_half_width_pct": float(hw[i]),
+                  "widest_at": {"altitude_ft": float(columns["altitude_ft"][i]),
+                                "weight_kg": float(columns["weight_kg"][i])}}
+        ref = {"time": "time_min", "fuel": "fuel_kg", "distance": "distance_nm"}[q]
+        if ref in columns:
+            r = columns[ref]
+            m = ok & np.isfinite(r) & (r > 0) & ~columns.get("initial_condition",
+                                                             np.zeros(r.shape, bool))
+            if m.any():
+                out[q]["reference_inside"] = float(np.mean((lo[m] <= r[m]) & (r[m] <= hi[m])))
+    if parts_spread:
+        out.update(parts_spread)
+    return out
+
+
+COARSE = 6  # the ensemble flies at COARSE x the step: its spread about member 0 (the
+            # identified fit, at the same step) is added to the point prediction
+
+
+def spread(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=False,
+           isa_deviation_k: float | None = None):
+    """(time, fuel, distance) of every member minus the identified one (M, W, L),
+    ascending levels, flown at COARSE x the leg's step (the discretisation cancels)."""
+    leg = replace(leg, step_ft=leg.step_ft * COARSE)
+    return tuple(None if x is None else x - x[:1] for x in
+                 fly(ens, leg, mass_levels_kg, fuel, fuel_mass, isa_deviation_k))
+
+
+def add_band(columns: dict, point: dict, deltas: dict) -> None:
+    """The band columns: the point value plus the p05 / p95 of the members' spread."""
+    for q, _, unit in QUANTITIES:
+        if deltas.get(q) is None or point.get(q) is None:
+            continue
+        lo, hi = percentiles(deltas[q])
+        columns[f"{q}_pred_p05_{unit}"] = point[q] + np.minimum(lo, 0.0)
+        columns[f"{q}_pred_p95_{unit}"] = point[q] + np.maximum(hi, 0.0)
+
+
+def drivers(ens: Ensemble, deltas: dict, idx) -> dict:
+    """Which part drives each quantity's band at ``idx`` (W, L index)."""
+    return {q: driver(d, ens.parts, idx) for q, d in deltas.items() if d is not None}
+
+
+def applies(case, model) -> bool:
+    """Bands fly the identification's models: improved with its own (physical) polar."""
+    return case.uses("joint_identification") and model.polar.form == "physical"
+
+
+def load(out):
+    """bands.json, or None in a build made before it existed (no bands, no failure)."""
+    from . import store
+
+    if not (out / "bands.json").is_file():
+        return None
+    return store.read_artefact(out, "bands.json", "derive-drag")
+
+
+def table_bands(case, model, table, record: dict, result: dict, throttle=None) -> dict:
+    """Band columns of a table re-prediction (predict.predict_climb / predict_descent's
+    result, changed in place) and their statistics."""
+    cols = result["columns"]
+    climb = throttle is None
+    if climb:
+        weights = predict._weights(table)
+        groups = predict._by_levels(weights)
+    else:
+        weights, groups = [table], [[0]]
+    ens0 = None
+    per_w: dict = {}
+    for group in groups:
+        rows_list = [weights[i] for i in group]
+        ens = ensemble(record, model.thrust, model.polar, model.wing_area_m2, len(group))
+        ens0 = ens
+        h = rows_list[0]["altitude_ft"]
+        if climb:
+            leg = predict.table_leg(model, h, model.step_ft)
+            m = np.stack([predict._mass_levels(model, r) for r in rows_list])
+        else:
+            leg = predict.table_leg(model, h, model.step_ft, climb=False, throttle=throttle)
+            m = model.mass_kg(h)[None]
+        t, f, d = spread(ens, leg, m, model.fuel, model.fuel is not None and model.fuel_mass)
+        for j, i in enumerate(group):
+            per_w[i] = {"time": t[:, j], "fuel": None if f is None else f[:, j],
+                        "distance": d[:, j]}
+    # the columns: the weights in table order, each to where its point prediction stops
+    deltas = {q: [] for q, _, _ in QUANTITIES}
+    start = 0
+    for i, rows in enumerate(weights):
+        n = int(np.sum(cols["weight_kg"] == rows["weight_kg"][0])) if climb else h.size
+        for q in deltas:
+            x = per_w[i][q]
+            deltas[q].append(None if x is None else x[:, :n])
+        start += n
+    dq = {q: (None if any(x is None for x in v) else np.concatenate(v, axis=1))
+          for q, v in deltas.items()}
+    point = {q: cols.get(c) for q, c, _ in QUANTITIES}
+    add_band(cols, point, dq)
+    st = stats(cols)
+    if "time" in st:
+        hw = 50.0 * (cols["time_pred_p95_min"] - cols["time_pred_p05_min"]) / np.abs(
+            cols["time_pred_min"])
+        i = int(np.nanargmax(np.where(np.isfinite(hw), hw, -1)))
+        st["time"]["driven_by"] = driver(dq["time"], ens0.parts, i)
+    st["members"] = ens0.size
+    return st
+
+
+def scenario_bands(models, sc, start, res: dict, record: dict) -> dict:
+    """Band columns of one scenario's prediction (scenarios._scenario_columns' result,
+    changed in place) and their statistics (the reference inside: start level excluded)."""
+    from . import scenarios
+
+    m_lv = (np.asarray(sc.weights_kg, dtype=float) if start is None else
+            start.mass_levels_kg if models.uses_fuel_burn and start.mass_levels_kg is not None
+            else start.weights_kg)
+    m_lv = np.asarray(m_lv, dtype=float)
+    ens = ensemble(record, models.thrust, models.polar, models.wing_area_m2, m_lv.shape[0])
+    lg = scenarios.leg(models, sc)
+    t, f, d = spread(ens, lg, m_lv, models.fuel, models.fuel_mass, sc.isa_deviation_k)
+    up = sc.phase == "climb"
+    keep = res["keep"].ravel()
+
+    def flat(x, time=False):
+        if x is None:
+            return None
+        if not up:
+            x = (x[..., -1:] - x)[..., ::-1] if time else x[..., ::-1]
+        return x.reshape(x.shape[0], -1)[:, keep]
+
+    cols = res["columns"]
+    dq = {"time": flat(t, True), "fuel": flat(f), "distance": flat(d)}
+    add_band(cols, {q: cols.get(c) for q, c, _ in QUANTITIES}, dq)
+    st = stats(cols)
+    if "time" in st:
+        hw = 50.0 * (cols["time_pred_p95_min"] - cols["time_pred_p05_min"]) / np.abs(
+            cols["time_pred_min"])
+        ok = np.isfinite(hw)
+        if ok.any():
+            st["time"]["driven_by"] = driver(dq["time"], ens.parts,
+                                             int(np.flatnonzero(ok)[np.argmax(hw[ok])]))
+    st["members"] = ens.size
+    return st
