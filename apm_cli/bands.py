@@ -29,6 +29,7 @@ over the members, per output level.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -258,8 +259,8 @@ def fly(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=Fa
 
 def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(p05, p95) over the members (axis 0); NaN where most members stop."""
-    with np.errstate(invalid="ignore"), __import__("warnings").catch_warnings():
-        __import__("warnings").simplefilter("ignore", RuntimeWarning)
+    with warnings.catch_warnings():  # all-NaN levels (past every member's stop)
+        warnings.simplefilter("ignore", RuntimeWarning)
         lo, hi = np.nanpercentile(values, [5, 95], axis=0)
     bad = np.mean(np.isnan(values), axis=0) > 0.5
     return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
@@ -267,13 +268,23 @@ def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def driver(values: np.ndarray, parts: tuple, idx) -> str:
     """The part whose members stray furthest from the ensemble median at ``idx``."""
-    v = values[(slice(None), *idx)] if isinstance(idx, tuple) else values[:, idx]
+    v = values[:, idx]
+    if not np.isfinite(v).any():
+        return "none"
     med = np.nanmedian(v)
     spread = {}
     for part, x in zip(parts, v, strict=True):
         if np.isfinite(x):
             spread[part] = max(spread.get(part, 0.0), abs(float(x) - med))
     return max(spread, key=spread.get) if spread else "none"
+
+
+def half_width_pct(cols: dict, q: str = "time", col: str = "time_pred_min",
+                   unit: str = "min") -> np.ndarray:
+    """Half the band's width [% of the point prediction]; NaN where that is zero."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 50.0 * (cols[f"{q}_pred_p95_{unit}"] - cols[f"{q}_pred_p05_{unit}"]) / np.abs(
+            cols[col])
 
 
 def stats(columns: dict, parts_spread: dict | None = None) -> dict:
@@ -285,8 +296,7 @@ def stats(columns: dict, parts_spread: dict | None = None) -> dict:
         lo, hi = columns.get(f"{q}_pred_p05_{unit}"), columns.get(f"{q}_pred_p95_{unit}")
         if lo is None or col not in columns:
             continue
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hw = 50.0 * (hi - lo) / np.abs(columns[col])
+        hw = half_width_pct(columns, q, col, unit)
         ok = np.isfinite(hw)
         if not ok.any():
             continue
@@ -391,8 +401,7 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
     add_band(cols, point, dq)
     st = stats(cols)
     if "time" in st:
-        hw = 50.0 * (cols["time_pred_p95_min"] - cols["time_pred_p05_min"]) / np.abs(
-            cols["time_pred_min"])
+        hw = half_width_pct(cols)
         i = int(np.nanargmax(np.where(np.isfinite(hw), hw, -1)))
         st["time"]["driven_by"] = driver(dq["time"], ens0.parts, i)
     st["members"] = ens0.size
@@ -426,8 +435,7 @@ def scenario_bands(models, sc, start, res: dict, record: dict) -> dict:
     add_band(cols, {q: cols.get(c) for q, c, _ in QUANTITIES}, dq)
     st = stats(cols)
     if "time" in st:
-        hw = 50.0 * (cols["time_pred_p95_min"] - cols["time_pred_p05_min"]) / np.abs(
-            cols["time_pred_min"])
+        hw = half_width_pct(cols)
         ok = np.isfinite(hw)
         if ok.any():
             st["time"]["driven_by"] = driver(dq["time"], ens.parts,

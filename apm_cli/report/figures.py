@@ -275,6 +275,20 @@ def fig_drag_polar(improved: Run, paper: Run | None) -> Figure:
 # --- Figures 5 and 7: trajectories ------------------------------------------------------------
 
 
+def _band(ax, p: dict, sel, colour, label=None) -> None:
+    """Shade the 90 % band (apm_cli/bands.py) as percent of the table, where it exists."""
+    if "time_pred_p05_min" not in p:
+        return
+    o = np.argsort(p["altitude_ft"][sel])
+    ref = p["time_min"][sel][o]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo, hi = (100 * (p[c][sel][o] - ref) / ref for c in ("time_pred_p05_min",
+                                                             "time_pred_p95_min"))
+    ok = np.isfinite(lo) & np.isfinite(hi) & (ref > 0)
+    ax.fill_betweenx(p["altitude_ft"][sel][o][ok], lo[ok], hi[ok], color=colour, alpha=0.18,
+                     lw=0, label=label)
+
+
 def fig_climb_trajectories(improved: Run, paper: Run | None) -> Figure:
     runs = _runs(improved, paper)
     fig, (ax, ax2) = _fig(DOUBLE, 2)
@@ -292,6 +306,8 @@ def fig_climb_trajectories(improved: Run, paper: Run | None) -> Figure:
             ax.plot(p["time_pred_min"][m][o], p["altitude_ft"][m][o], color=colour(w),
                     ls=STYLE[run.method]["ls"], lw=1.0)
         st = STYLE[run.method]
+        for i, w in enumerate(weights):
+            _band(ax2, p, p["weight_kg"] == w, st["color"], "90 % band" if i == 0 else None)
         ax2.plot(p["error_pct"], p["altitude_ft"], st["marker"], color=st["color"], ms=3,
                  ls="none", label=f"{run.method} method")
     _crossover(ax, improved, "climb")
@@ -316,6 +332,7 @@ def fig_descent_trajectory(improved: Run, paper: Run | None) -> Figure:
         o = np.argsort(p["altitude_ft"])
         ax.plot(p["time_pred_min"][o], p["altitude_ft"][o], color=st["color"], ls=st["ls"],
                 lw=1.4)
+        _band(ax2, p, np.ones(o.size, dtype=bool), st["color"], "90 % band")
         ax2.plot(p["error_pct"][o], p["altitude_ft"][o], color=st["color"], ls=st["ls"],
                  marker=st["marker"], ms=4, label=f"{run.method} method")
     _crossover(ax, improved, "descent")
