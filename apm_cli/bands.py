@@ -4,8 +4,9 @@ The band says what the training tables do not determine; it is built from the
 identification alone, never from the errors against a table or a held-out scenario:
 
 - *structural* members: the identification refitted with alternative forms that fit the
-  training tables about as well (the idle prior's centre moved by -/+ its sigma; the
-  thrust correction with / without its Mach slope: another reference-engine Mach shape);
+  training tables about as well (:func:`structures`: the idle prior's centre moved by
+  -/+ its sigma; the thrust correction with / without its Mach slope; C_D0 and k
+  constant <-> linear in Mach; one thrust knot more);
 - *parameter* uncertainty of each member: the linearised covariance of its weighted
   least squares, ``s^2 (J'J)^-1`` over the free parameters (those not held by a bound),
   J the identification's own Jacobian (its weighting and prior row), ``s^2`` the data
@@ -40,6 +41,7 @@ from .models import physical as phys
 DRAWS = 12          # covariance draws per structural member
 SEED = 2026
 RHO_MAX = 0.95
+EQUAL_FIT = 1.25  # a form alternative's RMS rate misfit / the identified one, at most
 # The spread of d ln T / dM at fixed altitude between turbofan types (the lapse with Mach
 # falls with the bypass ratio: about -0.3 .. -0.8 per Mach in climb): +- half its range.
 MACH_SHAPE_PER_MACH = 0.25
@@ -50,15 +52,22 @@ QUANTITIES = (("time", "time_pred_min", "min"), ("fuel", "fuel_pred_kg", "kg"),
 
 
 def structures(settings: identify.Settings) -> list[tuple[str, identify.Settings]]:
-    """The identification's form and the alternatives the tables cannot tell apart."""
+    """The identification's form and its alternatives: the idle prior's centre at -/+ its
+    sigma, the correction's Mach slope toggled, C_D0 and k constant <-> linear in Mach,
+    one thrust knot more. :func:`build` keeps a form alternative only if it fits the
+    tables about as well (RMS within EQUAL_FIT of the identified)."""
     out = [("identified", settings)]
     if settings.idle_prior is not None and settings.idle_fixed is None:
         f0, sig = settings.idle_prior
         out += [(f"idle prior {f0 + d * sig:.3f}", replace(settings, idle_prior=(f0 + d * sig,
                                                                                 sig)))
                 for d in (-1.0, 1.0)]
-    out.append(("Mach slope " + ("off" if settings.mach_term else "on"),
-                replace(settings, mach_term=not settings.mach_term)))
+    out += [("Mach slope " + ("off" if settings.mach_term else "on"),
+             replace(settings, mach_term=not settings.mach_term)),
+            ("C_D0, k " + ("linear" if settings.polar_mach_degree == 0 else "constant")
+             + " in Mach", replace(settings, polar_mach_degree=1 - settings.polar_mach_degree)),
+            (f"{settings.n_knots + 1} thrust knots",
+             replace(settings, n_knots=settings.n_knots + 1, knots_ft=()))]
     return out
 
 
@@ -86,11 +95,11 @@ def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
                                          strict=True))}
 
 
-def member_record(p: identify.Problem, theta, label: str, part: str, temp,
+def member_record(p: identify.Problem, theta, label: str, temp,
                   mach_shape: float = 0.0) -> dict:
     nk = len(p.knots_ft)
     pol = p.polar(theta)
-    return {"label": label, "part": part,
+    return {"label": label,
             "thrust_correction": {"knots_ft": list(p.knots_ft),
                                   "values": [float(x) for x in theta[:nk]],
                                   "mach_slope": float(theta[nk]) if p.settings.mach_term else 0.0,
@@ -107,34 +116,42 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     rng = np.random.default_rng(SEED)
     corner, lapse = case.engines.temperature_corner_k, case.engines.temperature_lapse_per_k
     warm = any(abs(getattr(t, "isa_deviation_k", 0.0) or 0.0) > 0 for t in case.data.training)
-    members, records = [], []
+    # A training climb on another schedule sees the Mach shape: no free draw of it then.
+    mach_seen = any(t.phase == "climb" and t.schedule is not None
+                    and t.schedule != case.climb_schedule for t in case.data.training)
+    shape = 0.0 if mach_seen else MACH_SHAPE_PER_MACH
+    rms0 = point.problem.data_rms_ft_min(point.theta)
+    members, records, left_out = [], [], []
     for label, s in structures(problem.settings):
         f = point if label == "identified" else identify.fit(replace(problem, settings=s))
+        rms = f.problem.data_rms_ft_min(f.theta)
+        if not label.startswith(("identified", "idle prior")) and rms > EQUAL_FIT * rms0:
+            left_out.append({"label": label, "rms_ft_min": rms})
+            continue
         free, cov, rec = covariance(f)
         lo, hi = f.problem.bounds()
-        rec.update(label=label, rms_ft_min=f.problem.data_rms_ft_min(f.theta))
+        rec.update(label=label, rms_ft_min=rms)
         records.append(rec)
         draws = rng.multivariate_normal(np.zeros(int(free.sum())), cov, DRAWS,
                                         method="eigh")
-        part = "parameters" if label == "identified" else label
-        members.append(member_record(f.problem, f.theta, label, part, (corner, lapse)))
+        members.append(member_record(f.problem, f.theta, label, (corner, lapse)))
         for d in draws:
             th = f.theta.copy()
             th[free] += d
             temp = (corner, lapse) if warm else (
                 float(corner + CORNER_RANGE_K * rng.uniform(-1, 1)),
                 float(lapse * rng.uniform(*LAPSE_RANGE)))
-            members.append(member_record(f.problem, np.clip(th, lo, hi), label, part, temp,
-                                         float(MACH_SHAPE_PER_MACH * rng.uniform(-1, 1))))
+            members.append(member_record(f.problem, np.clip(th, lo, hi), label, temp,
+                                         float(shape * rng.uniform(-1, 1))))
     return {"stage": "derive-drag", "construction": __doc__.split("\n\n")[1],
             "percentiles": [5, 95], "draws_per_structure": DRAWS, "seed": SEED,
             "temperature_law": ("identified by the warm training tables" if warm else
                                 {"corner_k": [corner - CORNER_RANGE_K, corner + CORNER_RANGE_K],
                                  "lapse_per_k": [lapse * LAPSE_RANGE[0],
                                                  lapse * LAPSE_RANGE[1]]}),
-            "mach_shape_per_mach": [-MACH_SHAPE_PER_MACH, MACH_SHAPE_PER_MACH],
+            "mach_shape_per_mach": [-shape, shape],
             "climb_schedule": dataclasses.asdict(case.climb_schedule),
-            "structures": records, "members": members}
+            "structures": records, "left_out": left_out, "members": members}
 
 
 # --- the ensemble as models predict.fly takes -----------------------------------------------
@@ -215,7 +232,8 @@ class Ensemble:
     wing_area_m2: float
     throttle: EnsembleIdle
     temperature: np.ndarray  # (R, 2): corner_k, lapse_per_k
-    parts: tuple             # each member's part (what it varies)
+    features: np.ndarray     # (M, F): what each member varies (:func:`driver`)
+    feature_names: tuple
     size: int                # members
 
 
@@ -229,13 +247,17 @@ def ensemble(record: dict, base_thrust, point_polar, wing_area_m2: float,
     temp = np.array([[m["temperature"]["corner_k"], m["temperature"]["lapse_per_k"]]
                      for m in ms])
     base = getattr(base_thrust, "base", base_thrust)
+    labels = list(dict.fromkeys(m["label"] for m in ms))[1:]  # the identified form first
+    feats = np.column_stack([[m["label"] == lab for m in ms] for lab in labels]
+                            + [[m["mach_shape_per_mach"] for m in ms], temp[:, 1], temp[:, 0]])
+    names = (*labels, "reference-engine Mach shape", "temperature lapse", "temperature corner")
     from .schedule import SpeedSchedule
 
     sched = SpeedSchedule(**record["climb_schedule"])
     return Ensemble(EnsembleThrust(base, ms, repeat, sched), EnsemblePolar(point_polar,
                                                                    np.repeat(coef, repeat, 0)),
                     wing_area_m2, EnsembleIdle(ms, repeat), np.repeat(temp, repeat, 0),
-                    tuple(m["part"] for m in ms), len(ms))
+                    feats.astype(float), names, len(ms))
 
 
 def fly(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=False,
@@ -266,17 +288,21 @@ def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
 
 
-def driver(values: np.ndarray, parts: tuple, idx) -> str:
-    """The part whose members stray furthest from the ensemble median at ``idx``."""
+def driver(ens: Ensemble, values: np.ndarray, idx) -> str:
+    """The part that drives the band at column ``idx``: the members' spread there
+    regressed on what each member varies (its structure, Mach shape, temperature law);
+    the largest share of the variance, the rest being the parameter covariance's."""
     v = values[:, idx]
-    if not np.isfinite(v).any():
+    ok = np.isfinite(v)
+    if ok.sum() < 3:
         return "none"
-    med = np.nanmedian(v)
-    spread = {}
-    for part, x in zip(parts, v, strict=True):
-        if np.isfinite(x):
-            spread[part] = max(spread.get(part, 0.0), abs(float(x) - med))
-    return max(spread, key=spread.get) if spread else "none"
+    X = ens.features[ok]
+    X = X - X.mean(axis=0)
+    y = v[ok] - v[ok].mean()
+    b = np.linalg.lstsq(X, y, rcond=None)[0]
+    share = [float(np.var(X[:, j] * b[j])) for j in range(X.shape[1])]
+    share.append(float(np.var(y - X @ b)))
+    return (*ens.feature_names, "parameter covariance")[int(np.argmax(share))]
 
 
 def half_width_pct(cols: dict, q: str = "time", col: str = "time_pred_min",
@@ -287,7 +313,7 @@ def half_width_pct(cols: dict, q: str = "time", col: str = "time_pred_min",
             cols[col])
 
 
-def stats(columns: dict, parts_spread: dict | None = None) -> dict:
+def stats(columns: dict) -> dict:
     """Band statistics of prediction columns: median and max half-width [% of the
     predicted value] per quantity, where the widest time band is, and the fraction of
     the reference (``time_min``) inside the band (start levels excluded)."""
@@ -312,8 +338,6 @@ def stats(columns: dict, parts_spread: dict | None = None) -> dict:
                                                              np.zeros(r.shape, bool))
             if m.any():
                 out[q]["reference_inside"] = float(np.mean((lo[m] <= r[m]) & (r[m] <= hi[m])))
-    if parts_spread:
-        out.update(parts_spread)
     return out
 
 
@@ -338,11 +362,6 @@ def add_band(columns: dict, point: dict, deltas: dict) -> None:
         lo, hi = percentiles(deltas[q])
         columns[f"{q}_pred_p05_{unit}"] = point[q] + np.minimum(lo, 0.0)
         columns[f"{q}_pred_p95_{unit}"] = point[q] + np.maximum(hi, 0.0)
-
-
-def drivers(ens: Ensemble, deltas: dict, idx) -> dict:
-    """Which part drives each quantity's band at ``idx`` (W, L index)."""
-    return {q: driver(d, ens.parts, idx) for q, d in deltas.items() if d is not None}
 
 
 def applies(case, model) -> bool:
@@ -403,7 +422,7 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
     if "time" in st:
         hw = half_width_pct(cols)
         i = int(np.nanargmax(np.where(np.isfinite(hw), hw, -1)))
-        st["time"]["driven_by"] = driver(dq["time"], ens0.parts, i)
+        st["time"]["driven_by"] = driver(ens0, dq["time"], i)
     st["members"] = ens0.size
     return st
 
@@ -438,7 +457,7 @@ def scenario_bands(models, sc, start, res: dict, record: dict) -> dict:
         hw = half_width_pct(cols)
         ok = np.isfinite(hw)
         if ok.any():
-            st["time"]["driven_by"] = driver(dq["time"], ens.parts,
+            st["time"]["driven_by"] = driver(ens, dq["time"],
                                              int(np.flatnonzero(ok)[np.argmax(hw[ok])]))
     st["members"] = ens.size
     return st

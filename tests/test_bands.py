@@ -1,0 +1,117 @@
+"""Prediction bands from the identification (issue 26, apm_cli/bands.py)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from apm_cli import artefacts as art
+from apm_cli import bands, identify, predict, store
+from apm_cli import scenarios as sc
+from apm_cli.report import calibration
+from conftest import ROOT, build
+
+OFFTABLE = ROOT / "datasets" / "b737-400" / "offtable" / "scenarios.yaml"
+BAND = ("time_pred_p05_min", "time_pred_p95_min", "fuel_pred_p05_kg", "fuel_pred_p95_kg",
+        "distance_pred_p05_nm", "distance_pred_p95_nm")
+
+
+@pytest.fixture(scope="module")
+def b(tmp_path_factory):
+    return build("improved", tmp_path_factory)
+
+
+def test_ensemble_is_deterministic_and_starts_at_the_identification(b):
+    rec = bands.load(b.out)
+    ident = store.load_identification(b.out)
+    first = rec["members"][0]
+    assert first["label"] == "identified"
+    assert first["thrust_correction"]["values"] == ident["thrust_correction"]["values"]
+    assert first["idle_values"] == ident["idle_values"]
+    ref = store.load_reference_thrust(b.case, b.out)
+    s = identify.settings_for(b.case)
+    src = identify.case_tables(b.case)
+    problem = identify.case_problem(b.case, ref, s, src[0].table, src[1].table, src[2:])
+    again = bands.build(b.case, problem, identify.fit(problem))
+    assert again["members"] == rec["members"]  # fixed seed: the same ensemble
+    labels = {m["label"] for m in rec["members"]}
+    assert {"identified", "idle prior 0.060", "idle prior 0.080"} <= labels
+    # every kept form alternative fits the tables about as well as the identification
+    rms0 = rec["structures"][0]["rms_ft_min"]
+    assert all(r["rms_ft_min"] <= bands.EQUAL_FIT * rms0 for r in rec["structures"]
+               if not r["label"].startswith(("identified", "idle prior")))
+    assert all(r["variance_inflation"] >= 1.0 for r in rec["structures"])
+
+
+def test_identified_member_flies_the_point_prediction_bit_for_bit(b):
+    """The ensemble's models reproduce the point models exactly (member 0)."""
+    table = art.read_table(b.case.data.climb, "climb")
+    model = predict.ClimbModel.from_stage(b.case, b.out)
+    ws = predict._weights(table)
+    leg = predict.table_leg(model, ws[0]["altitude_ft"], model.step_ft)
+    ens = bands.ensemble(bands.load(b.out), model.thrust, model.polar, model.wing_area_m2,
+                         len(ws))
+    t, _, _ = bands.fly(ens, leg, np.stack([predict._mass_levels(model, r) for r in ws]),
+                        model.fuel, model.fuel_mass)
+    point = predict.climb_paths(model, ws, model.step_ft)
+    for i, rows in enumerate(ws):
+        np.testing.assert_array_equal(rows["time_min"][0] + t[0, i], point[i]["time_min"])
+
+
+@pytest.mark.parametrize("phase", ["climb", "descent"])
+def test_table_bands_bracket_the_unchanged_point_prediction(b, phase):
+    cols, meta = art.read_parquet(b.out / f"{phase}_prediction.parquet")
+    table = art.read_table(getattr(b.case.data, phase), phase)
+    if phase == "climb":
+        fresh = predict.predict_climb(b.case, predict.ClimbModel.from_stage(b.case, b.out),
+                                      table)
+    else:
+        model = predict.DescentModel.from_stage(b.case, b.out, table)
+        fresh = predict.predict_descent(b.case, model, table, store.load_idle_throttle(b.out)[0])
+    np.testing.assert_array_equal(fresh["columns"]["time_pred_min"], cols["time_pred_min"])
+    assert all(c in cols for c in BAND)
+    for q, col, unit in bands.QUANTITIES:
+        lo, hi, p = cols[f"{q}_pred_p05_{unit}"], cols[f"{q}_pred_p95_{unit}"], cols[col]
+        ok = np.isfinite(p)
+        assert np.all(lo[ok] <= p[ok]) and np.all(p[ok] <= hi[ok])
+    first = cols["initial_condition"].astype(bool)  # the start: the table's, no band
+    if phase == "climb":
+        np.testing.assert_array_equal(cols["time_pred_p05_min"][first], cols["time_min"][first])
+    st = meta["bands"]["time"]
+    assert 0.0 < st["median_half_width_pct"] <= st["max_half_width_pct"]
+    assert st["driven_by"]
+    assert art.read_json(b.out / f"{phase}_errors.json", None)["bands"] == meta["bands"]
+
+
+def test_scenario_bands_and_calibration(b, tmp_path):
+    """Bands on the held-out scenarios, and calibration.json's numbers recounted; the
+    issue's targets on this case (measured: bench/band_results.md)."""
+    out = tmp_path / "out"
+    shutil.copytree(b.out, out, ignore=shutil.ignore_patterns("paper", "report", "scenarios"))
+    for phase in ("climb", "descent"):
+        sc.run(b.case, out, OFFTABLE, phase)
+    summary = sc.committed_summary(out)
+    tables = {ph: art.read_json(out / f"{ph}_errors.json", None)["bands"]["time"]
+              for ph in ("climb", "descent")}
+    rec = calibration.record(out, summary, tables)
+    inside = points = 0
+    for e in summary["scenarios"]:
+        cols, _ = art.read_parquet(out / "scenarios" / e["file"])
+        assert all(c in cols for c in BAND[:2] + BAND[4:])
+        if "time_min" not in cols:
+            continue
+        ok = np.isfinite(cols["time_pred_min"]) & (cols["time_min"] > 0)
+        r = cols["time_min"][ok]
+        inside += int(np.sum((cols["time_pred_p05_min"][ok] <= r)
+                             & (r <= cols["time_pred_p95_min"][ok])))
+        points += int(ok.sum())
+        assert e["bands"]["members"] == len(bands.load(out)["members"])
+    assert rec["points"] == points and rec["coverage"] == pytest.approx(inside / points)
+    assert {r["scenario"] for r in rec["per_scenario"]} == {
+        e["scenario"] for e in summary["scenarios"] if e["stats"]}
+    assert rec["coverage"] >= calibration.COVERAGE_TARGET
+    assert all(r["sharp"] for r in rec["per_scenario"])
+    assert all(t["median_half_width_pct"] <= calibration.TABLE_WIDTH_PCT
+               for t in tables.values())
