@@ -274,9 +274,30 @@ def fly(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=Fa
             isa_deviation_k, ens.temperature[:, :1], ens.temperature[:, 1:]))
     fl = predict.fly(ens, leg, np.tile(m_lv, (ens.size,) + (1,) * (m_lv.ndim - 1)), fuel,
                      fuel_mass)
-    t, f, d = predict.integrals(fl)
+    t, f, d = integrals(fl)
     shape = (ens.size, W, -1)
     return t.reshape(shape), None if f is None else f.reshape(shape), d.reshape(shape)
+
+
+def integrals(fl: predict.Flight):
+    """predict.integrals for all rows at once (its per-row loop is the ensemble's cost):
+    time [min], fuel [kg] and still-air distance [NM] at the levels, NaN past a stop."""
+    n = np.size(fl.leg.levels_ft)
+    starts = np.searchsorted(fl.segs, np.arange(n - 1))  # nodes ascending, by segment
+    dt = predict._node_dt_s(fl.weights, fl.pressure_rate_m_s)
+    sin_g = np.clip(fl.rate_m_s / fl.state.tas_m_s, -1.0, 1.0)
+    ground = fl.state.tas_m_s * np.sqrt(1.0 - sin_g ** 2) * dt / predict.NM_M
+
+    def levels(per_node, from_top):
+        seg = np.add.reduceat(per_node, starts, axis=-1)
+        zero = np.zeros(seg.shape[:-1] + (1,))
+        if from_top:
+            return np.concatenate([np.cumsum(seg[..., ::-1], axis=-1)[..., ::-1], zero], -1)
+        return np.concatenate([zero, np.cumsum(seg, axis=-1)], axis=-1)
+
+    down = not fl.leg.climb
+    fuel = None if fl.fuel_flow_kg_s is None else levels(fl.fuel_flow_kg_s * dt, down)
+    return levels(dt / 60.0, False), fuel, levels(ground, down)
 
 
 def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

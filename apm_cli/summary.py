@@ -180,6 +180,33 @@ def _scenario_lines(label: str, out: Path) -> list[str]:
     return lines
 
 
+def band_lines(out: Path) -> list[str]:
+    """The widest 90 % time band of the predictions (apm_cli/bands.py) and what drives it."""
+    found = []
+    for phase in ("climb", "descent"):
+        try:
+            b = (art.read_json(out / f"{phase}_errors.json").get("bands") or {}).get("time")
+        except (InputError, ValueError):
+            b = None
+        if b:
+            found.append((b["max_half_width_pct"], f"{phase} table", b))
+    try:
+        entries = art.read_json(out / "scenarios" / "summary.json").get("scenarios", [])
+    except (InputError, ValueError):
+        entries = []
+    for e in entries:
+        b = (e.get("bands") or {}).get("time")
+        if b:
+            found.append((b["max_half_width_pct"], f"scenario {e.get('scenario')}", b))
+    if not found:
+        return []
+    w, where, b = max(found, key=lambda x: x[0])
+    at = b.get("widest_at", {})
+    return [f"widest 90 % band: {where}, +-{w:.2g} % of the time at "
+            f"{at.get('altitude_ft', 0):,.0f} ft, {at.get('weight_kg', 0):,.0f} kg; driven by "
+            f"the {b.get('driven_by', '?')} (bands.json)"]
+
+
 def accuracy_lines(out: Path, methods: tuple[str, ...], truth_rows: list[dict] | None = None,
                    failures: dict[str, str] | None = None) -> list[str]:
     """The closing summary of ``apm run``: time errors against the tables per method,
@@ -201,6 +228,8 @@ def accuracy_lines(out: Path, methods: tuple[str, ...], truth_rows: list[dict] |
             for line in _scenario_lines(m, method_out(out, m))]
     if scen:
         lines += ["scenarios (time against their reference tables):", *scen]
+    lines += [line for m in methods if m not in failures
+              for line in band_lines(method_out(out, m))]
     # 80 columns: a long line goes on under its method's column
     return [w for line in lines
             for w in textwrap.wrap(line, 79, subsequent_indent=" " * 12) or [""]]

@@ -19,14 +19,20 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from apm_cli import artefacts as art  # noqa: E402
-from apm_cli import bands, config, predict, scenarios  # noqa: E402
-from apm_cli import store  # noqa: E402
+from apm_cli import (  # noqa: E402
+    bands,
+    config,
+    predict,
+    scenarios,
+    store,  # noqa: E402
+)
 from apm_cli.report import calibration  # noqa: E402
 
 
@@ -81,13 +87,14 @@ def timings(case, out: Path, scen: Path, repeat: int) -> dict:
     res["predict-descent (table)"] = (tp, tb)
     for phase in ("climb", "descent"):
         models = scenarios.ApmModels.from_build(case, out, phase)
-        items = [(sc, scenarios._reference(sc, sorted(sc.levels_ft), {})
+        items = [(sc, scenarios._reference(sc, np.sort(np.asarray(sc.levels_ft, dtype=float)), {})
                   if sc.reference is not None else None)
                  for sc in scenarios.load_scenarios(scen) if sc.phase == phase]
         items = [(sc, st) for sc, st in items]
-        results, tp = best(lambda: scenarios.predict_scenarios(models, items), repeat)
-        _, tb = best(lambda: [bands.scenario_bands(models, sc, st, dict(r, columns=dict(
-            r["columns"])), rec) for (sc, st), r in zip(items, results, strict=True)], repeat)
+        results, tp = best(lambda m=models, i=items: scenarios.predict_scenarios(m, i), repeat)
+        _, tb = best(lambda m=models, i=items, rs=results: [
+            bands.scenario_bands(m, sc, st, dict(r, columns=dict(r["columns"])), rec)
+            for (sc, st), r in zip(i, rs, strict=True)], repeat)
         res[f"{phase} scenarios ({len(items)})"] = (tp, tb)
     return res
 

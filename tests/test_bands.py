@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from apm_cli import artefacts as art
-from apm_cli import bands, identify, predict, store
+from apm_cli import bands, identify, predict, store, summary
 from apm_cli import scenarios as sc
 from apm_cli.report import calibration
 from conftest import ROOT, build
@@ -46,18 +46,22 @@ def test_ensemble_is_deterministic_and_starts_at_the_identification(b):
 
 
 def test_identified_member_flies_the_point_prediction_bit_for_bit(b):
-    """The ensemble's models reproduce the point models exactly (member 0)."""
+    """The ensemble's models reproduce the point models exactly (member 0's rates), and
+    the ensemble's vectorised integrals are predict.integrals'."""
     table = art.read_table(b.case.data.climb, "climb")
     model = predict.ClimbModel.from_stage(b.case, b.out)
     ws = predict._weights(table)
     leg = predict.table_leg(model, ws[0]["altitude_ft"], model.step_ft)
     ens = bands.ensemble(bands.load(b.out), model.thrust, model.polar, model.wing_area_m2,
                          len(ws))
-    t, _, _ = bands.fly(ens, leg, np.stack([predict._mass_levels(model, r) for r in ws]),
-                        model.fuel, model.fuel_mass)
-    point = predict.climb_paths(model, ws, model.step_ft)
-    for i, rows in enumerate(ws):
-        np.testing.assert_array_equal(rows["time_min"][0] + t[0, i], point[i]["time_min"])
+    m = np.stack([predict._mass_levels(model, r) for r in ws])
+    fl = predict.fly(ens, leg, np.tile(m, (ens.size, 1)), model.fuel, model.fuel_mass)
+    point = predict.climb_paths(model, ws, model.step_ft)[0]["flight"]
+    np.testing.assert_array_equal(fl.rate_m_s[:len(ws)], point.rate_m_s)
+    np.testing.assert_array_equal(fl.fuel_flow_kg_s[:len(ws)], point.fuel_flow_kg_s)
+    for mine, theirs in zip(bands.integrals(fl), predict.integrals(fl), strict=True):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-12)
+    assert np.ptp(fl.rate_m_s[::len(ws)], axis=0).max() > 0  # the members differ
 
 
 @pytest.mark.parametrize("phase", ["climb", "descent"])
@@ -92,12 +96,12 @@ def test_scenario_bands_and_calibration(b, tmp_path):
     shutil.copytree(b.out, out, ignore=shutil.ignore_patterns("paper", "report", "scenarios"))
     for phase in ("climb", "descent"):
         sc.run(b.case, out, OFFTABLE, phase)
-    summary = sc.committed_summary(out)
+    summary_ = sc.committed_summary(out)
     tables = {ph: art.read_json(out / f"{ph}_errors.json", None)["bands"]["time"]
               for ph in ("climb", "descent")}
-    rec = calibration.record(out, summary, tables)
+    rec = calibration.record(out, summary_, tables)
     inside = points = 0
-    for e in summary["scenarios"]:
+    for e in summary_["scenarios"]:
         cols, _ = art.read_parquet(out / "scenarios" / e["file"])
         assert all(c in cols for c in BAND[:2] + BAND[4:])
         if "time_min" not in cols:
@@ -110,8 +114,12 @@ def test_scenario_bands_and_calibration(b, tmp_path):
         assert e["bands"]["members"] == len(bands.load(out)["members"])
     assert rec["points"] == points and rec["coverage"] == pytest.approx(inside / points)
     assert {r["scenario"] for r in rec["per_scenario"]} == {
-        e["scenario"] for e in summary["scenarios"] if e["stats"]}
+        e["scenario"] for e in summary_["scenarios"] if e["stats"]}
     assert rec["coverage"] >= calibration.COVERAGE_TARGET
     assert all(r["sharp"] for r in rec["per_scenario"])
     assert all(t["median_half_width_pct"] <= calibration.TABLE_WIDTH_PCT
                for t in tables.values())
+    # the closing summary names the widest band and what drives it
+    widest = max(e["bands"]["time"]["max_half_width_pct"] for e in summary_["scenarios"])
+    (line,) = summary.band_lines(out)
+    assert f"+-{widest:.2g} %" in line and "driven by the " in line
