@@ -174,11 +174,13 @@ class EnsembleThrust:
     def thrust_n(self, mach, altitude_m, throttle=1.0, allow_extrapolation=False):
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
         h_ft = predict.m_to_ft(np.asarray(altitude_m, dtype=float))
-        dm = np.asarray(mach, dtype=float) - self.schedule.mach_number(altitude_m)
-        corr = np.stack([phys.thrust_correction(h_ft, mach, c["values"], c["knots_ft"],
-                                                c["mach_slope"], c["mach_ref"])
-                         * (1.0 + m["mach_shape_per_mach"] * dm)
-                         for m in self.members for c in [m["thrust_correction"]]])
+        mach = np.asarray(mach, dtype=float)
+        dm = mach - self.schedule.mach_number(altitude_m)
+        c = [m["thrust_correction"] for m in self.members]
+        corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
+        corr += np.array([x["mach_slope"] for x in c])[:, None] * (
+            mach - np.array([x["mach_ref"] for x in c])[:, None])
+        corr *= 1.0 + np.array([m["mach_shape_per_mach"] for m in self.members])[:, None] * dm
         return t * np.repeat(corr, self.repeat, axis=0)
 
     def __getattr__(self, name):
@@ -220,9 +222,25 @@ class EnsembleIdle:
     repeat: int = 1
 
     def __call__(self, altitude_ft):
-        return np.repeat(np.stack([phys.IdleSchedule(tuple(m["idle_altitude_ft"]),
-                                                     tuple(m["idle_values"]))(altitude_ft)
-                                   for m in self.members]), self.repeat, axis=0)
+        h = np.asarray(altitude_ft, dtype=float)
+        return np.repeat(_knot_values(h, [m["idle_altitude_ft"] for m in self.members],
+                                      [m["idle_values"] for m in self.members]),
+                         self.repeat, axis=0)
+
+
+def _knot_values(h_ft, knots, values) -> np.ndarray:
+    """(M, K): each member's piecewise-linear function (physical.hat_basis; one value:
+    constant) at ``h_ft``, the basis computed once per distinct knot set."""
+    out = np.empty((len(knots), np.size(h_ft)))
+    groups: dict = {}
+    for i, (k, v) in enumerate(zip(knots, values, strict=True)):
+        groups.setdefault((tuple(k), len(v)), []).append(i)
+    for (k, n), idx in groups.items():
+        v = np.array([values[i] for i in idx])
+        basis = (np.ones((np.size(h_ft), 1)) if n == 1
+                 else phys.hat_basis(np.ravel(h_ft), k))
+        out[idx] = v @ basis.T
+    return out
 
 
 @dataclass(frozen=True)
@@ -302,9 +320,12 @@ def integrals(fl: predict.Flight):
 
 def percentiles(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(p05, p95) over the members (axis 0); NaN where most members stop."""
-    with warnings.catch_warnings():  # all-NaN levels (past every member's stop)
-        warnings.simplefilter("ignore", RuntimeWarning)
-        lo, hi = np.nanpercentile(values, [5, 95], axis=0)
+    if np.isfinite(values).all():  # the usual case: nanpercentile is 10 x slower
+        lo, hi = np.percentile(values, [5, 95], axis=0)
+    else:
+        with warnings.catch_warnings():  # all-NaN levels (past every member's stop)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, hi = np.nanpercentile(values, [5, 95], axis=0)
     bad = np.mean(np.isnan(values), axis=0) > 0.5
     return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
 
@@ -362,17 +383,21 @@ def stats(columns: dict) -> dict:
     return out
 
 
-COARSE = 6  # the ensemble flies at COARSE x the step: its spread about member 0 (the
-            # identified fit, at the same step) is added to the point prediction
+# The ensemble flies at this step (or the point's, if coarser): its spread about member 0
+# (the identified fit, at the same step) is added to the point prediction. The spread
+# changes by < 1e-5 of the time from a 300 ft to a 1000 ft step (a320 scenarios).
+BAND_STEP_FT = 1000.0
 
 
-def spread(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=False,
+def spread(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None,
            isa_deviation_k: float | None = None):
     """(time, fuel, distance) of every member minus the identified one (M, W, L),
-    ascending levels, flown at COARSE x the leg's step (the discretisation cancels)."""
-    leg = replace(leg, step_ft=leg.step_ft * COARSE)
+    ascending levels, flown at BAND_STEP_FT (the discretisation cancels) along the point
+    prediction's masses ``mass_levels_kg`` (W, L): a member's own fuel burn changes its
+    mass by a fraction of the band, and the fixed-point mass passes would cost 5 x."""
+    leg = replace(leg, step_ft=max(leg.step_ft, BAND_STEP_FT))
     return tuple(None if x is None else x - x[:1] for x in
-                 fly(ens, leg, mass_levels_kg, fuel, fuel_mass, isa_deviation_k))
+                 fly(ens, leg, mass_levels_kg, fuel, False, isa_deviation_k))
 
 
 def add_band(columns: dict, point: dict, deltas: dict) -> None:
@@ -416,13 +441,17 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
         ens = ensemble(record, model.thrust, model.polar, model.wing_area_m2, len(group))
         ens0 = ens
         h = rows_list[0]["altitude_ft"]
-        if climb:
+        if climb:  # the point's masses at the levels (past a stop: its last)
             leg = predict.table_leg(model, h, model.step_ft)
-            m = np.stack([predict._mass_levels(model, r) for r in rows_list])
+            m = np.stack([np.resize(cols["mass_kg"][cols["weight_kg"] == r["weight_kg"][0]],
+                                    h.size) for r in rows_list])
+            for j, r in enumerate(rows_list):
+                n = int(np.sum(cols["weight_kg"] == r["weight_kg"][0]))
+                m[j, n:] = m[j, n - 1]
         else:
             leg = predict.table_leg(model, h, model.step_ft, climb=False, throttle=throttle)
-            m = model.mass_kg(h)[None]
-        t, f, d = spread(ens, leg, m, model.fuel, model.fuel is not None and model.fuel_mass)
+            m = np.asarray(cols["weight_kg"], dtype=float)[None]
+        t, f, d = spread(ens, leg, m, model.fuel)
         for j, i in enumerate(group):
             per_w[i] = {"time": t[:, j], "fuel": None if f is None else f[:, j],
                         "distance": d[:, j]}
@@ -448,18 +477,16 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
     return st
 
 
-def scenario_bands(models, sc, start, res: dict, record: dict) -> dict:
+def scenario_bands(models, sc, res: dict, record: dict) -> dict:
     """Band columns of one scenario's prediction (scenarios._scenario_columns' result,
     changed in place) and their statistics (the reference inside: start level excluded)."""
     from . import scenarios
 
-    m_lv = (np.asarray(sc.weights_kg, dtype=float) if start is None else
-            start.mass_levels_kg if models.uses_fuel_burn and start.mass_levels_kg is not None
-            else start.weights_kg)
-    m_lv = np.asarray(m_lv, dtype=float)
-    ens = ensemble(record, models.thrust, models.polar, models.wing_area_m2, m_lv.shape[0])
+    fl = res["flight"]  # the point prediction's masses, at the levels
     lg = scenarios.leg(models, sc)
-    t, f, d = spread(ens, lg, m_lv, models.fuel, models.fuel_mass, sc.isa_deviation_k)
+    m_lv = np.stack([np.interp(lg.levels_ft, fl.nodes, m) for m in fl.state.mass_kg])
+    ens = ensemble(record, models.thrust, models.polar, models.wing_area_m2, m_lv.shape[0])
+    t, f, d = spread(ens, lg, m_lv, models.fuel, sc.isa_deviation_k)
     up = sc.phase == "climb"
     keep = res["keep"].ravel()
 

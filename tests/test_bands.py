@@ -45,9 +45,10 @@ def test_ensemble_is_deterministic_and_starts_at_the_identification(b):
     assert all(r["variance_inflation"] >= 1.0 for r in rec["structures"])
 
 
-def test_identified_member_flies_the_point_prediction_bit_for_bit(b):
-    """The ensemble's models reproduce the point models exactly (member 0's rates), and
-    the ensemble's vectorised integrals are predict.integrals'."""
+def test_identified_member_flies_the_point_prediction(b):
+    """The ensemble's models reproduce the point models (member 0's rates, to rounding:
+    the members' corrections are one matrix product), and the ensemble's vectorised
+    integrals are predict.integrals'."""
     table = art.read_table(b.case.data.climb, "climb")
     model = predict.ClimbModel.from_stage(b.case, b.out)
     ws = predict._weights(table)
@@ -57,8 +58,8 @@ def test_identified_member_flies_the_point_prediction_bit_for_bit(b):
     m = np.stack([predict._mass_levels(model, r) for r in ws])
     fl = predict.fly(ens, leg, np.tile(m, (ens.size, 1)), model.fuel, model.fuel_mass)
     point = predict.climb_paths(model, ws, model.step_ft)[0]["flight"]
-    np.testing.assert_array_equal(fl.rate_m_s[:len(ws)], point.rate_m_s)
-    np.testing.assert_array_equal(fl.fuel_flow_kg_s[:len(ws)], point.fuel_flow_kg_s)
+    np.testing.assert_allclose(fl.rate_m_s[:len(ws)], point.rate_m_s, rtol=1e-12)
+    np.testing.assert_allclose(fl.fuel_flow_kg_s[:len(ws)], point.fuel_flow_kg_s, rtol=1e-12)
     for mine, theirs in zip(bands.integrals(fl), predict.integrals(fl), strict=True):
         np.testing.assert_allclose(mine, theirs, rtol=1e-12)
     assert np.ptp(fl.rate_m_s[::len(ws)], axis=0).max() > 0  # the members differ
