@@ -424,6 +424,19 @@ def load(out):
     return store.read_artefact(out, "bands.json", "derive-drag")
 
 
+def finish(cols: dict, deltas: dict, ens: Ensemble) -> dict:
+    """Add the band columns to ``cols`` (the members' spread ``deltas`` (M, rows) per
+    quantity); their statistics, with what drives the widest time band."""
+    add_band(cols, {q: cols.get(c) for q, c, _ in QUANTITIES}, deltas)
+    st = stats(cols)
+    if "time" in st:
+        hw = half_width_pct(cols)
+        ok = np.isfinite(hw)
+        st["time"]["driven_by"] = driver(ens, deltas["time"],
+                                         int(np.flatnonzero(ok)[np.argmax(hw[ok])]))
+    return {**st, "members": ens.size}
+
+
 def table_bands(case, model, table, record: dict, result: dict, throttle=None) -> dict:
     """Band columns of a table re-prediction (predict.predict_climb / predict_descent's
     result, changed in place) and their statistics."""
@@ -434,12 +447,10 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
         groups = predict._by_levels(weights)
     else:
         weights, groups = [table], [[0]]
-    ens0 = None
     per_w: dict = {}
     for group in groups:
         rows_list = [weights[i] for i in group]
         ens = ensemble(record, model.thrust, model.polar, model.wing_area_m2, len(group))
-        ens0 = ens
         h = rows_list[0]["altitude_ft"]
         if climb:  # the point's masses at the levels (past a stop: its last)
             leg = predict.table_leg(model, h, model.step_ft)
@@ -457,24 +468,14 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
                         "distance": d[:, j]}
     # the columns: the weights in table order, each to where its point prediction stops
     deltas = {q: [] for q, _, _ in QUANTITIES}
-    start = 0
     for i, rows in enumerate(weights):
         n = int(np.sum(cols["weight_kg"] == rows["weight_kg"][0])) if climb else h.size
         for q in deltas:
             x = per_w[i][q]
             deltas[q].append(None if x is None else x[:, :n])
-        start += n
     dq = {q: (None if any(x is None for x in v) else np.concatenate(v, axis=1))
           for q, v in deltas.items()}
-    point = {q: cols.get(c) for q, c, _ in QUANTITIES}
-    add_band(cols, point, dq)
-    st = stats(cols)
-    if "time" in st:
-        hw = half_width_pct(cols)
-        i = int(np.nanargmax(np.where(np.isfinite(hw), hw, -1)))
-        st["time"]["driven_by"] = driver(ens0, dq["time"], i)
-    st["members"] = ens0.size
-    return st
+    return finish(cols, dq, ens)
 
 
 def scenario_bands(models, sc, res: dict, record: dict) -> dict:
@@ -497,15 +498,5 @@ def scenario_bands(models, sc, res: dict, record: dict) -> dict:
             x = (x[..., -1:] - x)[..., ::-1] if time else x[..., ::-1]
         return x.reshape(x.shape[0], -1)[:, keep]
 
-    cols = res["columns"]
-    dq = {"time": flat(t, True), "fuel": flat(f), "distance": flat(d)}
-    add_band(cols, {q: cols.get(c) for q, c, _ in QUANTITIES}, dq)
-    st = stats(cols)
-    if "time" in st:
-        hw = half_width_pct(cols)
-        ok = np.isfinite(hw)
-        if ok.any():
-            st["time"]["driven_by"] = driver(ens, dq["time"],
-                                             int(np.flatnonzero(ok)[np.argmax(hw[ok])]))
-    st["members"] = ens.size
-    return st
+    return finish(res["columns"], {"time": flat(t, True), "fuel": flat(f),
+                                   "distance": flat(d)}, ens)

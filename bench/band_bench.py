@@ -153,6 +153,12 @@ def main():
                 lines.append(f"| {r['scenario']} | {100 * r['coverage']:.0f} % | {r['points']} "
                              f"| {r['median_half_width_pct']:.3f} | {r['mape_pct']:.3f} | "
                              f"{'yes' if r['sharp'] else 'no'} |")
+            nr = [f"{e['scenario']} +-{e['bands']['time']['median_half_width_pct']:.2f} % "
+                  f"(driven by the {e['bands']['time'].get('driven_by')})"
+                  for e in summ["scenarios"] if not e.get("stats") and e.get("bands")]
+            if nr:
+                lines += ["", "Without a reference (not in the calibration), median "
+                          "half-width: " + "; ".join(nr) + "."]
             lines.append("")
     (ROOT / "bench" / "band_results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -124,3 +124,29 @@ def test_scenario_bands_and_calibration(b, tmp_path):
     widest = max(e["bands"]["time"]["max_half_width_pct"] for e in summary_["scenarios"])
     (line,) = summary.band_lines(out)
     assert f"+-{widest:.2g} %" in line and "driven by the " in line
+
+
+def test_a_training_climb_on_another_schedule_fixes_the_mach_shape(b):
+    """With a training climb on another schedule (issue 25's extra climbs) the tables see
+    the Mach shape: no free draw of it; without one, the draws span the stated prior."""
+    import dataclasses
+
+    from apm_cli.config import TrainingTable
+    from apm_cli.schedule import SpeedSchedule
+
+    ref = store.load_reference_thrust(b.case, b.out)
+
+    def members(case):
+        src = identify.case_tables(case)
+        problem = identify.case_problem(case, ref, identify.settings_for(case), src[0].table,
+                                        src[1].table, src[2:])
+        return bands.build(case, problem, identify.fit(problem))["members"]
+
+    shapes = [m["mach_shape_per_mach"] for m in members(b.case)]
+    assert 0 < max(map(abs, shapes)) <= bands.MACH_SHAPE_PER_MACH
+    other = SpeedSchedule(250.0, 10000.0, 300.0, 0.78)
+    assert other != b.case.climb_schedule
+    extra = TrainingTable("climb", b.case.data.climb, other, "data.training[9]")
+    case = dataclasses.replace(b.case, data=dataclasses.replace(
+        b.case.data, training=(*b.case.data.training, extra)))
+    assert all(m["mach_shape_per_mach"] == 0.0 for m in members(case))
