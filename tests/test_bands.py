@@ -6,12 +6,12 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import ROOT, build
 
 from apm_cli import artefacts as art
 from apm_cli import bands, identify, predict, store, summary
 from apm_cli import scenarios as sc
 from apm_cli.report import calibration
-from conftest import ROOT, build
 
 OFFTABLE = ROOT / "datasets" / "b737-400" / "offtable" / "scenarios.yaml"
 BAND = ("time_pred_p05_min", "time_pred_p95_min", "fuel_pred_p05_kg", "fuel_pred_p95_kg",
