@@ -72,8 +72,10 @@ def test_training_conditions_reproduce_the_table_reprediction(tmp_path_factory, 
 
     eq = np.testing.assert_array_equal
     eq(start("time_min") + climb["time_pred_min"], table["time_pred_min"])
-    for col in ("time_pred_p05_min", "time_pred_p95_min"):  # the same band (issue 26)
-        np.testing.assert_allclose(start("time_min") + climb[col], table[col], rtol=1e-9)
+    # The same band (issue 26), to 1e-6 of the time: the members fly the point's masses,
+    # the scenario's interpolated from its nodes to the levels (1e-7 measured).
+    for col in ("time_pred_p05_min", "time_pred_p95_min"):
+        np.testing.assert_allclose(start("time_min") + climb[col], table[col], rtol=1e-6)
     eq(start("fuel_kg") + climb["fuel_pred_kg"], table["fuel_pred_kg"])
     eq(start("distance_nm") + climb["distance_pred_nm"], table["distance_pred_nm"])
     eq(climb["weight_kg"], start("mass_kg"))
