@@ -120,6 +120,16 @@ def test_scenario_bands_and_calibration(b, tmp_path):
     assert all(r["sharp"] for r in rec["per_scenario"])
     assert all(t["median_half_width_pct"] <= calibration.TABLE_WIDTH_PCT
                for t in tables.values())
+    # the report's section and calibration.json
+    from apm_cli.report._io import Run
+
+    run = Run(out, "improved", "")
+    md, page = calibration.build(run, [(run, summary_)], tmp_path / "report")
+    assert "## Calibration" in md and "<h2>Calibration</h2>" in page
+    saved = art.read_json(tmp_path / "report" / "calibration.json", None)
+    assert saved["coverage"] == pytest.approx(rec["coverage"]) and saved["points"] == points
+    assert set(saved["per_scenario"][0]) >= {"scenario", "coverage", "median_half_width_pct",
+                                             "mape_pct"}
     # the closing summary names the widest band and what drives it
     widest = max(e["bands"]["time"]["max_half_width_pct"] for e in summary_["scenarios"])
     (line,) = summary.band_lines(out)
