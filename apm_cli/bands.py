@@ -23,8 +23,9 @@ identification alone, never from the errors against a table or a held-out scenar
 
 ``bands.json`` (written by derive-drag next to identification.json) holds every member's
 models; :func:`ensemble` stacks them so that :func:`apm_cli.predict.fly` flies the whole
-ensemble in one call (rows = members x weights). The band is the 5th..95th percentile
-over the members, per output level.
+ensemble in one call (rows = members x weights), along the point prediction's masses at
+a coarse step (:func:`spread`). The band is the point prediction plus the 5th and 95th
+percentiles of the members' differences from the identified member, per output level.
 """
 
 from __future__ import annotations
