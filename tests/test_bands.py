@@ -1,0 +1,162 @@
+"""Prediction bands from the identification (issue 26, apm_cli/bands.py)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import ROOT, build
+
+from apm_cli import artefacts as art
+from apm_cli import bands, identify, predict, store, summary
+from apm_cli import scenarios as sc
+from apm_cli.report import calibration
+
+OFFTABLE = ROOT / "datasets" / "b737-400" / "offtable" / "scenarios.yaml"
+BAND = ("time_pred_p05_min", "time_pred_p95_min", "fuel_pred_p05_kg", "fuel_pred_p95_kg",
+        "distance_pred_p05_nm", "distance_pred_p95_nm")
+
+
+@pytest.fixture(scope="module")
+def b(tmp_path_factory):
+    return build("improved", tmp_path_factory)
+
+
+def test_ensemble_is_deterministic_and_starts_at_the_identification(b):
+    rec = bands.load(b.out)
+    ident = store.load_identification(b.out)
+    first = rec["members"][0]
+    assert first["label"] == "identified"
+    assert first["thrust_correction"]["values"] == ident["thrust_correction"]["values"]
+    assert first["idle_values"] == ident["idle_values"]
+    ref = store.load_reference_thrust(b.case, b.out)
+    s = identify.settings_for(b.case)
+    src = identify.case_tables(b.case)
+    problem = identify.case_problem(b.case, ref, s, src[0].table, src[1].table, src[2:])
+    again = bands.build(b.case, problem, identify.fit(problem))
+    assert again["members"] == rec["members"]  # fixed seed: the same ensemble
+    labels = {m["label"] for m in rec["members"]}
+    assert {"identified", "idle prior 0.060", "idle prior 0.080"} <= labels
+    # every kept form alternative fits the tables about as well as the identification
+    rms0 = rec["structures"][0]["rms_ft_min"]
+    assert all(r["rms_ft_min"] <= bands.EQUAL_FIT * rms0 for r in rec["structures"]
+               if not r["label"].startswith(("identified", "idle prior")))
+    assert all(r["variance_inflation"] >= 1.0 for r in rec["structures"])
+
+
+def test_identified_member_flies_the_point_prediction(b):
+    """The ensemble's models reproduce the point models (member 0's rates, to rounding:
+    the members' corrections are one matrix product), and the ensemble's vectorised
+    integrals are predict.integrals'."""
+    table = art.read_table(b.case.data.climb, "climb")
+    model = predict.ClimbModel.from_stage(b.case, b.out)
+    ws = predict._weights(table)
+    leg = predict.table_leg(model, ws[0]["altitude_ft"], model.step_ft)
+    ens = bands.ensemble(bands.load(b.out), model.thrust, model.polar, model.wing_area_m2,
+                         len(ws))
+    m = np.stack([predict._mass_levels(model, r) for r in ws])
+    fl = predict.fly(ens, leg, np.tile(m, (ens.size, 1)), model.fuel, model.fuel_mass)
+    point = predict.climb_paths(model, ws, model.step_ft)[0]["flight"]
+    np.testing.assert_allclose(fl.rate_m_s[:len(ws)], point.rate_m_s, rtol=1e-12)
+    np.testing.assert_allclose(fl.fuel_flow_kg_s[:len(ws)], point.fuel_flow_kg_s, rtol=1e-12)
+    for mine, theirs in zip(bands.integrals(fl), predict.integrals(fl), strict=True):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-12)
+    assert np.ptp(fl.rate_m_s[::len(ws)], axis=0).max() > 0  # the members differ
+
+
+@pytest.mark.parametrize("phase", ["climb", "descent"])
+def test_table_bands_bracket_the_unchanged_point_prediction(b, phase):
+    cols, meta = art.read_parquet(b.out / f"{phase}_prediction.parquet")
+    table = art.read_table(getattr(b.case.data, phase), phase)
+    if phase == "climb":
+        fresh = predict.predict_climb(b.case, predict.ClimbModel.from_stage(b.case, b.out),
+                                      table)
+    else:
+        model = predict.DescentModel.from_stage(b.case, b.out, table)
+        fresh = predict.predict_descent(b.case, model, table, store.load_idle_throttle(b.out)[0])
+    np.testing.assert_array_equal(fresh["columns"]["time_pred_min"], cols["time_pred_min"])
+    assert all(c in cols for c in BAND)
+    for q, col, unit in bands.QUANTITIES:
+        lo, hi, p = cols[f"{q}_pred_p05_{unit}"], cols[f"{q}_pred_p95_{unit}"], cols[col]
+        ok = np.isfinite(p)
+        assert np.all(lo[ok] <= p[ok]) and np.all(p[ok] <= hi[ok])
+    first = cols["initial_condition"].astype(bool)  # the start: the table's, no band
+    if phase == "climb":
+        np.testing.assert_array_equal(cols["time_pred_p05_min"][first], cols["time_min"][first])
+    st = meta["bands"]["time"]
+    assert 0.0 < st["median_half_width_pct"] <= st["max_half_width_pct"]
+    assert st["driven_by"]
+    assert art.read_json(b.out / f"{phase}_errors.json", None)["bands"] == meta["bands"]
+
+
+def test_scenario_bands_and_calibration(b, tmp_path):
+    """Bands on the held-out scenarios, and calibration.json's numbers recounted; the
+    issue's targets on this case (measured: bench/band_results.md)."""
+    out = tmp_path / "out"
+    shutil.copytree(b.out, out, ignore=shutil.ignore_patterns("paper", "report", "scenarios"))
+    for phase in ("climb", "descent"):
+        sc.run(b.case, out, OFFTABLE, phase)
+    summary_ = sc.committed_summary(out)
+    tables = {ph: art.read_json(out / f"{ph}_errors.json", None)["bands"]["time"]
+              for ph in ("climb", "descent")}
+    rec = calibration.record(out, summary_, tables)
+    inside = points = 0
+    for e in summary_["scenarios"]:
+        cols, _ = art.read_parquet(out / "scenarios" / e["file"])
+        assert all(c in cols for c in BAND[:2] + BAND[4:])
+        if "time_min" not in cols:
+            continue
+        ok = np.isfinite(cols["time_pred_min"]) & (cols["time_min"] > 0)
+        r = cols["time_min"][ok]
+        inside += int(np.sum((cols["time_pred_p05_min"][ok] <= r)
+                             & (r <= cols["time_pred_p95_min"][ok])))
+        points += int(ok.sum())
+        assert e["bands"]["members"] == len(bands.load(out)["members"])
+    assert rec["points"] == points and rec["coverage"] == pytest.approx(inside / points)
+    assert {r["scenario"] for r in rec["per_scenario"]} == {
+        e["scenario"] for e in summary_["scenarios"] if e["stats"]}
+    assert rec["coverage"] >= calibration.COVERAGE_TARGET
+    assert all(r["sharp"] for r in rec["per_scenario"])
+    assert all(t["median_half_width_pct"] <= calibration.TABLE_WIDTH_PCT
+               for t in tables.values())
+    # the report's section and calibration.json
+    from apm_cli.report._io import Run
+
+    run = Run(out, "improved", "")
+    md, page = calibration.build(run, [(run, summary_)], tmp_path / "report")
+    assert "## Calibration" in md and "<h2>Calibration</h2>" in page
+    saved = art.read_json(tmp_path / "report" / "calibration.json", None)
+    assert saved["coverage"] == pytest.approx(rec["coverage"]) and saved["points"] == points
+    assert set(saved["per_scenario"][0]) >= {"scenario", "coverage", "median_half_width_pct",
+                                             "mape_pct"}
+    # the closing summary names the widest band and what drives it
+    widest = max(e["bands"]["time"]["max_half_width_pct"] for e in summary_["scenarios"])
+    (line,) = summary.band_lines(out)
+    assert f"+-{widest:.2g} %" in line and "driven by the " in line
+
+
+def test_a_training_climb_on_another_schedule_fixes_the_mach_shape(b):
+    """With a training climb on another schedule (issue 25's extra climbs) the tables see
+    the Mach shape: no free draw of it; without one, the draws span the stated prior."""
+    import dataclasses
+
+    from apm_cli.config import TrainingTable
+    from apm_cli.schedule import SpeedSchedule
+
+    ref = store.load_reference_thrust(b.case, b.out)
+
+    def members(case):
+        src = identify.case_tables(case)
+        problem = identify.case_problem(case, ref, identify.settings_for(case), src[0].table,
+                                        src[1].table, src[2:])
+        return bands.build(case, problem, identify.fit(problem))["members"]
+
+    shapes = [m["mach_shape_per_mach"] for m in members(b.case)]
+    assert 0 < max(map(abs, shapes)) <= bands.MACH_SHAPE_PER_MACH
+    other = SpeedSchedule(250.0, 10000.0, 300.0, 0.78)
+    assert other != b.case.climb_schedule
+    extra = TrainingTable("climb", b.case.data.climb, other, "data.training[9]")
+    case = dataclasses.replace(b.case, data=dataclasses.replace(
+        b.case.data, training=(*b.case.data.training, extra)))
+    assert all(m["mach_shape_per_mach"] == 0.0 for m in members(case))
