@@ -28,7 +28,7 @@ import secrets
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -227,10 +227,17 @@ def read_table(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
                     f"{quantity.stem} must be zero or positive"
                 )
         values[canonical] = convert(raw) if convert is not None else raw
-    order = np.lexsort([values[k] for k in reversed(schema.key)])
-    _check_duplicates(name, schema, values, order)
+    labels = None
+    if kind == "descent" and "weight_kg" in values:
+        # (weight, altitude) first: a repeated row is a duplicate, not another descent
+        _check_duplicates(name, replace(schema, key=("weight_kg", "altitude_ft")),
+                          values, np.lexsort((values["altitude_ft"], values["weight_kg"])))
+        labels = _descent_labels(values, name)
+    order = np.lexsort([values[k] for k in reversed(schema.key)]
+                       + ([] if labels is None else [labels]))
+    _check_duplicates(name, schema, values, order, labels)
     if schema.increasing is not None:
-        _check_increasing(name, schema, values, order)
+        _check_increasing(name, schema, values, order, labels)
     return {k: np.ascontiguousarray(v[order], dtype=np.float64) for k, v in values.items()}
 
 
@@ -445,12 +452,15 @@ def _raise_non_finite(name: str, column: str, row: int, text: str) -> None:
 
 
 def _check_duplicates(
-    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray
+    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray,
+    labels: np.ndarray | None = None,
 ) -> None:
-    """Reject two rows with the same key; report the first repeat in file order."""
+    """Reject two rows with the same key (within one descent: ``labels``); report the
+    first repeat in file order."""
     if order.size < 2:
         return
-    keys = np.column_stack([values[k][order] for k in schema.key])
+    keys = np.column_stack([values[k][order] for k in schema.key]
+                           + ([] if labels is None else [labels[order]]))
     same = np.all(keys[1:] == keys[:-1], axis=1)
     if not same.any():
         return
@@ -461,25 +471,66 @@ def _check_duplicates(
     first = int(np.argmin(later))
     row, previous = int(later[first]), int(earlier[first])
     key_text = ", ".join(f"{k} {values[k][row]:.15g}" for k in schema.key)
-    if schema.kind == "descent" and "weight_kg" in values and np.unique(
-            values["weight_kg"][np.isin(values["altitude_ft"], values["altitude_ft"][row])]
-    ).size > 1:  # the same altitude at two weights: several descents, or a climb table
-        raise InputError(
-            f"{name}: column 'altitude_ft', row {row + 1}: altitude "
-            f"{values['altitude_ft'][row]:.15g} ft again (row {previous + 1}) at another "
-            "weight_kg; a descent table is one "
-            "descent, one row per altitude (a climb table, or several descents? give each "
-            "descent its own table, e.g. under data.training)")
     raise InputError(
         f"{name}: column {schema.key[-1]!r}, row {row + 1}: duplicate of row {previous + 1} "
         f"({key_text}); each ({', '.join(schema.key)}) may appear only once"
     )
 
 
+def _descent_labels(values: Mapping[str, np.ndarray], name: str = "") -> np.ndarray:
+    """Which descent each row of a descent table is in (0, 1, ..., lightest first).
+
+    A table holds several descents when an altitude repeats; its ``weight_kg`` tells
+    them apart: each descent's weight on every row, or its mass along it (falling as it
+    descends) in a range no other descent's reaches. In weight order a descent's
+    altitudes rise, so a descent ends where the altitude falls back."""
+    h = values["altitude_ft"]
+    w = values.get("weight_kg")
+    if w is None or np.unique(h).size == h.size:
+        return np.zeros(h.size, dtype=np.int64)
+    order = np.lexsort((h, w))
+    new = np.r_[True, h[order][1:] <= h[order][:-1]]
+    labels = np.empty(h.size, dtype=np.int64)
+    labels[order] = np.cumsum(new) - 1
+    levels, counts = np.unique(h, return_counts=True)
+    shared = np.flatnonzero(new[1:] & (w[order][1:] == w[order][:-1]))
+    if shared.size or labels.max() + 1 != counts.max():
+        i = int(np.argmax(counts))
+        raise InputError(
+            f"{name}: column 'weight_kg': altitude {levels[i]:.15g} ft is in {counts[i]} "
+            f"rows, but by weight the rows make {labels.max() + 1} descents"
+            + (f" (two start at {w[order][shared[0]]:.15g} kg)" if shared.size else "")
+            + "; in a table of several descents each descent's weight_kg sets it apart: its "
+            "weight on every row, or its mass along it in a range no other descent's "
+            "reaches (or give each descent its own table)")
+    return labels
+
+
+def descent_labels(table: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Which descent each row of a descent table read by :func:`read_table` is in
+    (0, 1, ..., lightest first; all 0 for a table of one descent)."""
+    return _descent_labels(table)
+
+
+def descents(table: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """A descent table read by :func:`read_table` as its descents, lightest first, each
+    sorted by altitude (one for a table of one descent)."""
+    labels = descent_labels(table)
+    return [{k: v[labels == i] for k, v in table.items()} for i in range(labels.max() + 1)]
+
+
+def read_parts(path: str | os.PathLike, kind: str) -> list[dict[str, np.ndarray]]:
+    """:func:`read_table`; a descent table as its :func:`descents`."""
+    table = read_table(path, kind)
+    return descents(table) if kind == "descent" else [table]
+
+
 def _check_increasing(
-    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray
+    name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray,
+    labels: np.ndarray | None = None,
 ) -> None:
-    """Require ``value`` to increase strictly with ``along`` within each group."""
+    """Require ``value`` to increase strictly with ``along`` within each group (and
+    each descent: ``labels``)."""
     along, value = schema.increasing
     groups = schema.key[: schema.key.index(along)]
     if order.size < 2:
@@ -487,6 +538,8 @@ def _check_increasing(
     same_group = np.ones(order.size - 1, dtype=bool)
     for g in groups:
         same_group &= values[g][order][1:] == values[g][order][:-1]
+    if labels is not None:
+        same_group &= labels[order][1:] == labels[order][:-1]
     v = values[value][order]
     bad = np.flatnonzero(same_group & (v[1:] <= v[:-1]))
     if not bad.size:
@@ -494,6 +547,9 @@ def _check_increasing(
     i = int(bad[0])
     row, previous = int(order[i + 1]), int(order[i])
     where = "".join(f" at {g} {values[g][row]:.15g}" for g in groups)
+    if labels is not None and labels.max() > 0:
+        where += (f" in the descent from {values['weight_kg'][labels == labels[row]].max():.15g}"
+                  " kg")
     raise InputError(
         f"{name}: column {value!r}, row {row + 1}: {value} {values[value][row]:.15g} at "
         f"{along} {values[along][row]:.15g} is not greater than {values[value][previous]:.15g} at "

@@ -557,8 +557,9 @@ def case_tables(case, climb: dict | None = None, descent: dict | None = None,
                     str(case.data.descent), "data.descent"),
     ]
     if extra is None:
-        extra = [TableSource(t.phase, art.read_table(t.table, t.phase), t.schedule,
-                             str(t.table), t.key) for t in case.data.training]
+        # a descent table of several weights: one source per descent (artefacts.descents)
+        extra = [TableSource(t.phase, part, t.schedule, str(t.table), t.key)
+                 for t in case.data.training for part in art.read_parts(t.table, t.phase)]
     out = []
     for i, src in enumerate([*sources, *extra]):
         col = "roc_ft_min" if src.phase == "climb" else "rod_ft_min"

@@ -396,11 +396,22 @@ def _climb(case: Case, path, t, schedule=None, key: str = "", warnings=None) -> 
 
 
 def _descent(case: Case, path, t, schedule=None, key: str = "", warnings=None) -> None:
-    n = t["altitude_ft"].size
-    if n < MIN_DESCENT_ROWS:
-        raise InputError(f"{path}: {n} row(s); a descent table needs at least "
-                         f"{MIN_DESCENT_ROWS} altitudes")
+    labels = art.descent_labels(t)  # one descent, or several (by weight) under data.training
+    tops = ([float(t["weight_kg"][labels == i].max()) for i in range(labels.max() + 1)]
+            if "weight_kg" in t else [float("nan")])
+    if len(tops) > 1 and not key:
+        # predict-descent, the paper's throttle fit, fit-altitude and fit-fuel fly one
+        # descent from one top-of-descent mass
+        raise InputError(f"{path}: {len(tops)} descents in one table (top-of-descent weights "
+                         f"{', '.join(f'{w:,.0f}' for w in tops)} kg; or a climb table?); "
+                         "data.descent is one descent: split the file, keep one descent "
+                         "under data.descent and list the others under data.training")
+    for i, n in enumerate(np.bincount(labels)):
+        if n < MIN_DESCENT_ROWS:
+            which = f"the descent from {tops[i]:,.0f} kg has " if len(tops) > 1 else ""
+            raise InputError(f"{path}: {which}{n} row(s); a descent table needs at least "
+                             f"{MIN_DESCENT_ROWS} altitudes per descent")
     if "weight_kg" in t:
         _weights(case, path, t["weight_kg"], "descent")
     _feet(case, path, t, schedule or case.descent_schedule, "rod_ft_min", "descent",
-          np.zeros(n), key, warnings)
+          labels, key, warnings)

@@ -17,7 +17,9 @@ own ISA deviation, from its start level, and compared with a reference table
 Paths are relative to the scenario file. Without ``start.weights_kg`` the
 start masses come from the reference's start level (its weight less the fuel
 burnt to that level where it has ``fuel_kg``; a descent table's ``weight_kg``
-at its top level). A descent starts at its top level and runs down. A climb
+at its top level). A descent starts at its top level and runs down; a descent
+reference of several weights (artefacts.descents) compares each start mass with its
+own descent, and a start mass none of them has is an error. A climb
 reference may be ragged (a heavy weight's rows stop lower): each weight is
 predicted and compared up to its own top.
 
@@ -302,8 +304,11 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     except InputError as exc:
         bad("reference", str(exc))
     table = tables[key]
-    groups = ([(float(w), table["weight_kg"] == w) for w in np.unique(table["weight_kg"])]
-              if sc.phase == "climb" else [(None, np.ones(table["altitude_ft"].size, bool))])
+    if sc.phase == "climb":
+        groups = [(float(w), table["weight_kg"] == w) for w in np.unique(table["weight_kg"])]
+    else:  # one descent, or several told apart by weight (artefacts.descents)
+        labels = art.descent_labels(table)
+        groups = [(None, labels == i) for i in range(labels.max() + 1)]
     starts, fuel, times, dist, mass, reach = [], [], [], [], [], []
     for w, sel in groups:
         h = table["altitude_ft"][sel]
@@ -338,10 +343,13 @@ def _reference(sc: Scenario, h_asc: np.ndarray, tables: dict | None = None) -> S
     if sc.weights_kg is not None:
         keep = []
         for w in sc.weights_kg:
-            k = np.flatnonzero(np.abs(starts - w) <= 0.5) if sc.phase == "climb" else [0]
+            # a reference of one descent serves every start mass; of several, its own
+            k = (np.flatnonzero(np.abs(starts - w) <= 0.5)
+                 if sc.phase == "climb" or len(groups) > 1 else [0])
             if not len(k):
+                at = h_asc[0] if sc.phase == "climb" else h_asc[-1]
                 bad("start.weights_kg", f"{w:,.1f} kg is not a start mass of the reference "
-                                        f"(its masses at {h_asc[0]:,.0f} ft: "
+                                        f"{sc.reference.name} (its masses at {at:,.0f} ft: "
                                         f"{', '.join(f'{s:,.1f}' for s in starts)})")
             keep.append(int(k[0]))
         given = np.array(sc.weights_kg)

@@ -397,8 +397,8 @@ KINDS = [
       "the schedule the table was flown on?"]),
     ("climb-table-as-descent", "fit-altitude", lambda k: k.case(
         set_("data.descent", case_dict()["data"]["climb"])),
-     ["at another weight_kg; a descent table is one descent", "a climb table, or several "
-      "descents?"]),
+     ["climb.parquet: 11 descents in one table", "or a climb table?",
+      "data.descent is one descent: split the file"]),
     ("weight-lb-holding-kg", "fit-altitude", lambda k: k.table("climb", lambda c: {
         **{n: v for n, v in c.items() if n != "weight_kg"}, "weight_lb": c["weight_kg"]}),
      ["the numbers are kg: name the column weight_kg, not weight_lb"]),
