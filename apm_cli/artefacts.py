@@ -231,8 +231,9 @@ def read_table(path: str | os.PathLike, kind: str) -> dict[str, np.ndarray]:
     if kind == "descent" and "weight_kg" in values:
         # (weight, altitude) first: a repeated row is a duplicate, not another descent
         _check_duplicates(name, replace(schema, key=("weight_kg", "altitude_ft")),
-                          values, np.lexsort((values["altitude_ft"], values["weight_kg"])))
-        labels = _descent_labels(values, name)
+                          values, np.lexsort((values["altitude_ft"], values["weight_kg"])),
+                          hint=" (two descents at one weight? give each its own table)")
+        labels = descent_labels(values, name)
     order = np.lexsort([values[k] for k in reversed(schema.key)]
                        + ([] if labels is None else [labels]))
     _check_duplicates(name, schema, values, order, labels)
@@ -453,7 +454,7 @@ def _raise_non_finite(name: str, column: str, row: int, text: str) -> None:
 
 def _check_duplicates(
     name: str, schema: TableSchema, values: dict[str, np.ndarray], order: np.ndarray,
-    labels: np.ndarray | None = None,
+    labels: np.ndarray | None = None, hint: str = "",
 ) -> None:
     """Reject two rows with the same key (within one descent: ``labels``); report the
     first repeat in file order."""
@@ -473,12 +474,13 @@ def _check_duplicates(
     key_text = ", ".join(f"{k} {values[k][row]:.15g}" for k in schema.key)
     raise InputError(
         f"{name}: column {schema.key[-1]!r}, row {row + 1}: duplicate of row {previous + 1} "
-        f"({key_text}); each ({', '.join(schema.key)}) may appear only once"
+        f"({key_text}); each ({', '.join(schema.key)}) may appear only once{hint}"
     )
 
 
-def _descent_labels(values: Mapping[str, np.ndarray], name: str = "") -> np.ndarray:
-    """Which descent each row of a descent table is in (0, 1, ..., lightest first).
+def descent_labels(values: Mapping[str, np.ndarray], name: str = "") -> np.ndarray:
+    """Which descent each row of a descent table is in (0, 1, ..., lightest first; all
+    0 for a table of one descent).
 
     A table holds several descents when an altitude repeats; its ``weight_kg`` tells
     them apart: each descent's weight on every row, or its mass along it (falling as it
@@ -493,23 +495,15 @@ def _descent_labels(values: Mapping[str, np.ndarray], name: str = "") -> np.ndar
     labels = np.empty(h.size, dtype=np.int64)
     labels[order] = np.cumsum(new) - 1
     levels, counts = np.unique(h, return_counts=True)
-    shared = np.flatnonzero(new[1:] & (w[order][1:] == w[order][:-1]))
-    if shared.size or labels.max() + 1 != counts.max():
+    if labels.max() + 1 != counts.max():
         i = int(np.argmax(counts))
         raise InputError(
             f"{name}: column 'weight_kg': altitude {levels[i]:.15g} ft is in {counts[i]} "
-            f"rows, but by weight the rows make {labels.max() + 1} descents"
-            + (f" (two start at {w[order][shared[0]]:.15g} kg)" if shared.size else "")
-            + "; in a table of several descents each descent's weight_kg sets it apart: its "
-            "weight on every row, or its mass along it in a range no other descent's "
-            "reaches (or give each descent its own table)")
+            f"rows, but by weight the rows make {labels.max() + 1} descents; in a table of "
+            "several descents each descent's weight_kg sets it apart: its weight on every "
+            "row, or its mass along it in a range no other descent's reaches (or give each "
+            "descent its own table)")
     return labels
-
-
-def descent_labels(table: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Which descent each row of a descent table read by :func:`read_table` is in
-    (0, 1, ..., lightest first; all 0 for a table of one descent)."""
-    return _descent_labels(table)
 
 
 def descents(table: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:

@@ -51,6 +51,23 @@ def test_the_table_reads_as_its_descents_each_bit_for_bit(tmp_path):
             np.testing.assert_array_equal(part[k], one[k], err_msg=k)
     assert len(art.descents(art.read_table(HEAVY, "descent"))) == 1
 
+    def shuffled(c):  # the rows in any order: altitude first, as a manual's page may be
+        order = np.lexsort((c["weight_kg"], c["altitude_ft"]))
+        for k in c:
+            c[k] = [c[k][i] for i in order]
+    again = art.read_table(concat(tmp_path / "s.parquet", HEAVY, LIGHT, edit=shuffled),
+                           "descent")
+    for k in both:
+        np.testing.assert_array_equal(again[k], both[k], err_msg=k)
+
+    def constant(c):  # each descent's weight on every row (the manual's form)
+        c["weight_kg"] = [50000.0] * 28 + [45000.0] * 28
+    parts = art.descents(art.read_table(concat(tmp_path / "c.parquet", HEAVY, LIGHT,
+                                               edit=constant), "descent"))
+    assert [np.unique(p["weight_kg"]).tolist() for p in parts] == [[45000.0], [50000.0]]
+    np.testing.assert_array_equal(parts[0]["time_min"], art.read_table(LIGHT, "descent")[
+        "time_min"])
+
 
 def _bad_time(c):  # the second descent's 15,000 ft row no later than its 13,000 ft row
     c["time_min"][28 + 5] = c["time_min"][28 + 3]
@@ -60,12 +77,19 @@ def _overlapping(c):  # the second descent's masses inside the first's range
     c["weight_kg"][28:] = [w + 80.0 for w in c["weight_kg"][:28]]
 
 
+def _one_weight(c):  # two descents (two speeds) at the same weight
+    c["weight_kg"] = [50000.0] * 56
+
+
 @pytest.mark.parametrize(("edit", "words"), [
     (_bad_time, ["column 'time_min', row 34", "in the descent from 45000 kg",
                  "must increase strictly with altitude"]),
     (_overlapping, ["column 'weight_kg': altitude 10000 ft is in 2 rows, but by weight the "
                     "rows make", "each descent's weight_kg sets it apart"]),
-], ids=["time-not-increasing-in-one-descent", "weights-do-not-tell-the-descents-apart"])
+    (_one_weight, ["row 29: duplicate of row 1 (weight_kg 50000, altitude_ft 10000)",
+                   "(two descents at one weight? give each its own table)"]),
+], ids=["time-not-increasing-in-one-descent", "weights-do-not-tell-the-descents-apart",
+        "two-descents-at-one-weight"])
 def test_each_descent_is_checked_on_its_own(tmp_path, edit, words):
     with pytest.raises(InputError) as e:
         art.read_table(concat(tmp_path / "m.parquet", HEAVY, LIGHT, edit=edit), "descent")
