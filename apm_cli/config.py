@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError, InputError
+from .isa_deviation import MAX_DEVIATION_K
 from .models.thrust_temperature import DEFAULT_CORNER_K, DEFAULT_LAPSE_PER_K
 from .schedule import SpeedSchedule
 from .yamlfile import load_yaml  # noqa: F401 - also read from here by scenarios, report
@@ -88,6 +89,7 @@ class TrainingTable:
     table: Path
     schedule: SpeedSchedule
     key: str  # "data.training[i]", for the messages
+    isa_deviation_k: float = 0.0  # the day it was flown at (apm_cli/isa_deviation.py)
 
 
 @dataclass(frozen=True)
@@ -358,7 +360,8 @@ def _path(r: _Reader, d: dict, key: str, path: str, base: Path, required: bool) 
 
 def _training(r: _Reader, entries: Any, base: Path, data: dict,
               schedules: dict) -> tuple[TrainingTable, ...]:
-    """``data.training``: a list of ``{phase, table, schedule?}``, each table relative to
+    """``data.training``: a list of ``{phase, table, schedule?, isa_deviation_k?}``, each
+    table relative to
     the case file like the other data paths; every table at most once (a table listed
     twice would count twice in the fit)."""
     if entries is None:
@@ -372,7 +375,10 @@ def _training(r: _Reader, entries: Any, base: Path, data: dict,
     out = []
     for i, entry in enumerate(entries):
         key = f"data.training[{i}]"
-        e = r.section(entry, key, {"phase", "table", "schedule"}, {"phase", "table"})
+        e = r.section(entry, key, {"phase", "table", "schedule", "isa_deviation_k"},
+                      {"phase", "table"})
+        dt = r.value(e, "isa_deviation_k", f"{key}.isa_deviation_k", float, 0.0,
+                     _between(-MAX_DEVIATION_K, MAX_DEVIATION_K))
         phase = r.value(e, "phase", f"{key}.phase", str, None, _one_of(PHASES))
         path = _path(r, e, "table", f"{key}.table", base, True)
         if path is not None and path in seen:
@@ -384,8 +390,8 @@ def _training(r: _Reader, entries: Any, base: Path, data: dict,
             schedule = _schedule(r, e["schedule"], f"{key}.schedule")
         else:
             schedule = schedules.get(phase)
-        if phase is not None and path is not None and schedule is not None:
-            out.append(TrainingTable(phase, path, schedule, key))
+        if phase is not None and path is not None and schedule is not None and dt is not None:
+            out.append(TrainingTable(phase, path, schedule, key, dt))
     return tuple(out)
 
 

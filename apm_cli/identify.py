@@ -39,9 +39,11 @@ import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 
 from . import atmosphere as isa
+from . import isa_deviation as dev
 from . import physics
 from .errors import InputError
 from .models import physical as phys
+from .models import thrust_temperature as tt
 from .units import ft_min_to_m_s, ft_to_m, m_s_to_ft_min
 
 
@@ -64,6 +66,7 @@ class Rows:
     source: str = ""  # the table's path (identification.json's per-table record)
     schedule: dict | None = None  # the speed schedule its rows fly, for the record
     key: str = ""  # the case key that names the table: data.climb, data.training[0], ...
+    isa_deviation_k: float = 0.0  # the day the table was flown at
 
     @property
     def size(self) -> int:
@@ -71,9 +74,12 @@ class Rows:
 
 
 def table_rows(phase: str, table: dict, schedule, thrust_model, wing_area_m2: float,
-               mass_kg, source: str = "", key: str = "") -> Rows:
+               mass_kg, source: str = "", key: str = "", isa_deviation_k: float = 0.0) -> Rows:
     """The climb (``roc_ft_min``) or descent (``rod_ft_min``) table's rows at the masses
-    ``mass_kg``, on its speed schedule; C_L from the table's own rate (Eq. 3)."""
+    ``mass_kg``, on its speed schedule; C_L from the table's own rate (Eq. 3). At an ISA
+    deviation (apm_cli/isa_deviation.py) the table's pressure-altitude rate becomes the
+    geometric one of Eq. (1), and TAS and X are the warm (cold) day's; ``thrust_ref_n`` stays
+    the ISA rating (the temperature law multiplies it in the Problem)."""
     h_ft = np.asarray(table["altitude_ft"], dtype=float)
     h_m = ft_to_m(h_ft)
     if phase == "climb":
@@ -81,15 +87,23 @@ def table_rows(phase: str, table: dict, schedule, thrust_model, wing_area_m2: fl
     else:
         rate = -ft_min_to_m_s(table["rod_ft_min"])
     mass = np.asarray(mass_kg, dtype=float)
-    tas = schedule.tas_m_s(h_m)
-    mach = tas / isa.speed_of_sound_m_s(h_m)
+    if isa_deviation_k:
+        dt = float(isa_deviation_k)
+        mach = dev.schedule_mach(schedule, h_m)
+        tas = mach * dev.speed_of_sound_m_s(h_m, dt)
+        factor = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(schedule, h_m, dt, mach),
+                                         h_m, dt)
+        rate = rate / dev.temperature_ratio(h_m, dt)
+    else:  # the ISA expressions, bit for bit as before
+        tas = schedule.tas_m_s(h_m)
+        mach = tas / isa.speed_of_sound_m_s(h_m)
+        factor = isa.energy_share_factor(tas, schedule.dtas_dh(h_m))
     q = isa.dynamic_pressure_pa(mach, h_m)
     gamma = physics.flight_path_angle_rad(rate, tas)
-    return Rows(phase, h_ft, mass, tas, mach,
-                isa.energy_share_factor(tas, schedule.dtas_dh(h_m)), q,
+    return Rows(phase, h_ft, mass, tas, mach, factor, q,
                 thrust_model.thrust_n(mach, h_m, 1.0), rate,
                 physics.lift_coefficient(mass, gamma, q, wing_area_m2), phase != "climb",
-                source, dataclasses.asdict(schedule), key)
+                source, dataclasses.asdict(schedule), key, float(isa_deviation_k))
 
 
 @dataclass(frozen=True)
@@ -115,6 +129,9 @@ class Settings:
     idle_altitude_term: bool = False        # f linear in altitude (2 values; 2 more per break)
     idle_grid: int = 31
     prior_source: str = ""
+    # The climb rating's temperature law (corner K, lapse 1/K; models/thrust_temperature.py):
+    # the case's engines.temperature; fitted around it when a table lies above the corner.
+    temperature: tuple[float, float] = (tt.DEFAULT_CORNER_K, tt.DEFAULT_LAPSE_PER_K)
 
 
 @dataclass
@@ -217,7 +234,8 @@ class Problem:
         thrust_cols = [basis]
         if self.settings.mach_term:
             thrust_cols.append((r.mach - self.mach_ref)[:, None])
-        thrust = np.hstack(thrust_cols) * (r.thrust_ref_n * per_n)[:, None]
+        rating = tt.thrust_temperature_factor(r.isa_deviation_k, *self.settings.temperature)
+        thrust = np.hstack(thrust_cols) * (r.thrust_ref_n * per_n * rating)[:, None]
         u = phys.mach_fraction(r.mach, self.mach_range)
         wave_unit = phys.wave_drag_coefficient(r.mach, r.cl, 1.0, self.sweep_rad,
                                                self.thickness_to_chord,
@@ -459,7 +477,7 @@ def table_records(fit_: Fit) -> list[dict]:
     out = []
     for r, res in zip(fit_.problem.rows, per_table_residuals(fit_), strict=True):
         out.append({"path": r.source, "key": r.key, "phase": r.phase, "rows": r.size,
-                    "schedule": r.schedule,
+                    "schedule": r.schedule, "isa_deviation_k": r.isa_deviation_k,
                     "mass_kg": [float(r.mass_kg.min()), float(r.mass_kg.max())],
                     "altitude_ft": [float(r.altitude_ft.min()), float(r.altitude_ft.max())],
                     "rms_ft_min": float(np.sqrt(np.mean(res ** 2)))})
@@ -539,6 +557,7 @@ class TableSource:
     schedule: object  # SpeedSchedule
     path: str
     key: str
+    isa_deviation_k: float = 0.0
 
 
 def case_tables(case, climb: dict | None = None, descent: dict | None = None,
@@ -558,7 +577,8 @@ def case_tables(case, climb: dict | None = None, descent: dict | None = None,
     ]
     if extra is None:
         extra = [TableSource(t.phase, art.read_table(t.table, t.phase), t.schedule,
-                             str(t.table), t.key) for t in case.data.training]
+                             str(t.table), t.key, t.isa_deviation_k)
+                 for t in case.data.training]
     out = []
     for i, src in enumerate([*sources, *extra]):
         col = "roc_ft_min" if src.phase == "climb" else "rod_ft_min"
@@ -599,7 +619,7 @@ def case_problem(case, thrust_model, settings: Settings | None = None,
     s = case.aircraft.wing_area_m2
     rows = [table_rows(src.phase, src.table, src.schedule, thrust_model, s,
                        mass_along_climb(case, src.table) if src.phase == "climb"
-                       else src.table["weight_kg"], src.path, src.key)
+                       else src.table["weight_kg"], src.path, src.key, src.isa_deviation_k)
             for src in case_tables(case, climb, descent, extra)]
     return Problem(rows, settings or Settings(), s, float(np.radians(case.aircraft.sweep_deg)),
                    case.aircraft.thickness_to_chord)
@@ -610,6 +630,7 @@ def settings_for(case) -> Settings:
     d = dict(case.identification)
     if d.pop("correction_at_rating_breaks", True) and case.uses("thrust_rating_breaks"):
         d["breaks_ft"] = tuple(case.engines.rating_breaks_ft)
+    d["temperature"] = (case.engines.temperature_corner_k, case.engines.temperature_lapse_per_k)
     prior = d.pop("idle_prior", None)
     if prior is not None:
         d.update(idle_prior=(prior["fraction"], prior["sigma"]),

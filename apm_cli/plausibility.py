@@ -16,6 +16,7 @@ import numpy as np
 from . import artefacts as art
 from .config import Case
 from .errors import InputError
+from .isa_deviation import schedule_tas_m_s
 from .units import LB_KG as KG_PER_LB
 from .units import ft_to_m, m_s_to_kt
 
@@ -159,8 +160,8 @@ def check_tables(case: Case, kinds) -> list[str]:
                 _distinct_tables(case)
                 for t in case.data.training:
                     table = art.read_table(t.table, t.phase)
-                    {"climb": _climb, "descent": _descent}[t.phase](case, t.table, table,
-                                                                     t.schedule, t.key, warnings)
+                    {"climb": _climb, "descent": _descent}[t.phase](
+                        case, t.table, table, t.schedule, t.key, warnings, t.isa_deviation_k)
             continue
         path = getattr(case.data, kind)
         table = art.read_table(path, kind)
@@ -302,7 +303,7 @@ def _rate_cause(ratio: float) -> str:
 
 
 def _feet(case: Case, path, t, schedule, rate_column: str, phase: str, groups,
-          key: str = "", warnings: list | None = None) -> None:
+          key: str = "", warnings: list | None = None, dt: float = 0.0) -> None:
     """Altitudes in feet: the table's TAS and rates agree with its altitudes (and, for an
     extra table of ``data.training`` named by ``key``, with its entry's schedule)."""
     h = t["altitude_ft"]
@@ -333,7 +334,8 @@ def _feet(case: Case, path, t, schedule, rate_column: str, phase: str, groups,
                     f"{ratio:.3g} x the table's {rate_column} (median; 1 expected); "
                     f"{_rate_cause(ratio)}")
     if "tas_kt" in t:
-        expected = m_s_to_kt(schedule.tas_m_s(ft_to_m(h)))
+        expected = m_s_to_kt(schedule.tas_m_s(ft_to_m(h)) if not dt else  # its day's TAS
+                             schedule_tas_m_s(schedule, ft_to_m(h), dt))
         deviation = np.abs(t["tas_kt"] / expected - 1.0)
         median = float(np.median(deviation))
         where = f"schedules.{phase}" if not key else f"{key}.schedule"
@@ -353,7 +355,7 @@ def _feet(case: Case, path, t, schedule, rate_column: str, phase: str, groups,
             warnings.append(f"{path}: {text}; {schedule_hint} (the fit assumes the schedule)")
 
 
-def _climb(case: Case, path, t, schedule=None, key: str = "", warnings=None) -> None:
+def _climb(case: Case, path, t, schedule=None, key: str = "", warnings=None, dt=0.0) -> None:
     w = t["weight_kg"]
     weights, counts = np.unique(w, return_counts=True)
     if weights.size < MIN_WEIGHTS:
@@ -373,10 +375,10 @@ def _climb(case: Case, path, t, schedule=None, key: str = "", warnings=None) -> 
                          "weight on every row")
     _weights(case, path, w, "initial")
     _feet(case, path, t, schedule or case.climb_schedule, "roc_ft_min", "climb", w, key,
-          warnings)
+          warnings, dt)
 
 
-def _descent(case: Case, path, t, schedule=None, key: str = "", warnings=None) -> None:
+def _descent(case: Case, path, t, schedule=None, key: str = "", warnings=None, dt=0.0) -> None:
     n = t["altitude_ft"].size
     if n < MIN_DESCENT_ROWS:
         raise InputError(f"{path}: {n} row(s); a descent table needs at least "
@@ -384,4 +386,4 @@ def _descent(case: Case, path, t, schedule=None, key: str = "", warnings=None) -
     if "weight_kg" in t:
         _weights(case, path, t["weight_kg"], "descent")
     _feet(case, path, t, schedule or case.descent_schedule, "rod_ft_min", "descent",
-          np.zeros(n), key, warnings)
+          np.zeros(n), key, warnings, dt)

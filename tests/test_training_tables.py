@@ -239,7 +239,12 @@ BAD = [
     ("missing-table-key", [{"phase": "descent"}],
      ["data.training[0].table: missing required key"]),
     ("unknown-key", [entry("heavy.parquet", weight_kg=56000)],
-     ["data.training[0].weight_kg: unknown key; allowed here: phase, schedule, table"]),
+     ["data.training[0].weight_kg: unknown key; allowed here: isa_deviation_k, phase, "
+      "schedule, table"]),
+    ("isa-deviation-out-of-range", [entry("heavy.parquet", isa_deviation_k=80)],
+     ["data.training[0].isa_deviation_k: must be between -40.0 and 40.0, got 80"]),
+    ("isa-deviation-not-a-number", [entry("heavy.parquet", isa_deviation_k="warm")],
+     ["data.training[0].isa_deviation_k: must be float, got 'warm'"]),
     ("file-not-found", [entry("heavy.parquet"), entry("nope.parquet")],
      ["data.training[1].table: file not found", "nope.parquet"]),
     ("schedule-bad-mach", [entry("fast.parquet", schedule={**FAST_YAML, "mach": 2.0})],
