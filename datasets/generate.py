@@ -157,7 +157,7 @@ A320 = Spec(
 # engine's Mach dependence to be right.
 B737_ALT = B737._replace(folder="b737-alt-thrust",
                          name="Boeing 737-400 airframe, altitude-only thrust law (BADA 3 form)",
-                         extra_descents=(), thrust_law="altitude_only", offtable=False)
+                         extra_descents=(), thrust_law="altitude_only")
 
 CASES = {c.folder: c for c in (B737, A320, B737_ALT)}
 
@@ -917,6 +917,7 @@ OFFTABLE = {
     ),
 }
 
+OFFTABLE["b737-alt-thrust"] = OFFTABLE["b737-400"]  # the same held-out set
 
 # A second climb schedule a manual might also give (not bundled: the bundled manuals have one
 # climb schedule). bench/identification.py generates it into a temp folder to measure what it
@@ -1007,21 +1008,21 @@ def write_offtable_scenarios(sp: Spec, out: Path) -> Path:
         scenarios.append({"name": name, "phase": phase, "schedule": sched,
                           "levels_ft": dict(levels_c if phase == "climb" else levels_d),
                           "reference": f"{name}.parquet"})
-    # ISA deviations: predictions only, no held-out truth (see OFFTABLE's comment).
+    # ISA deviations: held-out climbs flown with the stated temperature convention
+    # (TRUTH_TEMPERATURE, generate_offtable_isa).
     for dt, word in ((15.0, "plus15"), (-15.0, "minus15")):
         scenarios.append({
             "name": f"climb-isa-{word}", "phase": "climb",
             "schedule": _schedule_entry(sp.climb_cas_low_kt, sp.climb_cas_kt, sp.climb_mach,
                                         sp.accel_alt_ft),
             "isa_deviation_k": dt,
-            "start": {"altitude_ft": levels_c["from"],
-                      "weights_kg": [float(w) for w in off.climb_schedule_weights_kg]},
-            "levels_ft": dict(levels_c)})
+            "levels_ft": dict(levels_c), "reference": f"climb-{_isa_word(dt)}.parquet"})
     path = base / "scenarios.yaml"
     write_yaml(path, {"scenarios": scenarios},
                f"# Held-out scenarios of {sp.folder}, written by datasets/generate.py: each\n"
                "# reference is an off-table table (never used in a fit); the ISA-deviation\n"
-               "# scenarios have none (openap 2.6.2 has no standard ISA deviation).\n")
+               "# climbs follow the generator's stated convention (openap 2.6.2 has no\n"
+               "# standard ISA deviation; checks-isa.yaml).\n")
     return path
 
 
@@ -1040,8 +1041,208 @@ def generate_offtable(sp: Spec, out: Path, say) -> dict:
     return changes
 
 
+# ------------------------------------------------------------ ISA deviation (training, held out)
+# openap 2.6.2 has no standard ISA deviation (see OFFTABLE's comment), so the tables at ISA + dT
+# are flown here with the convention of docs and apm_cli/isa_deviation.py: at pressure altitude
+# Hp the pressure is the ISA's and T = T_ISA(Hp) + dT; CAS <-> Mach is unchanged, TAS = M a(T);
+# the tables give the pressure-altitude rate dHp/dt = dh/dt T_ISA / T. At the same Mach and Hp
+# the dynamic pressure (gamma/2 p M^2), C_L and so openap's drag are the ISA's: openap is asked
+# at the ISA TAS of that Mach. The truth's maximum climb thrust at dT is openap's at that
+# (M, Hp) times a flat rating stated here (BADA 3's form, section 3.7.1, with these stated
+# coefficients, deliberately not the cases' prior engines.temperature of 10 K / 0.006 per K):
+TRUTH_TEMPERATURE = {"corner_k": 7.0, "lapse_per_k": 0.0075, "max_reduction": 0.4,
+                     "form": "T_max(dT) = T_max,ISA(M, Hp) (1 - clip(lapse (dT - corner), 0, "
+                             "0.4)); idle (descent) thrust unchanged; fuel flow openap's "
+                             "FuelFlow.at_thrust of that thrust"}
+
+
+def truth_temperature_factor(dt):
+    r = TRUTH_TEMPERATURE["lapse_per_k"] * (dt - TRUTH_TEMPERATURE["corner_k"])
+    return 1.0 - min(max(r, 0.0), TRUTH_TEMPERATURE["max_reduction"])
+
+
+def dev_state(h_m, branch, dt):
+    """Along a schedule branch at ISA + dT: Mach, the ISA TAS of that Mach (openap's
+    argument), the real TAS, dV/dHp and T_ISA / T."""
+    from openap import aero
+
+    h_m = np.asarray(h_m, dtype=float)
+    v_isa, dv_isa = schedule_tas(branch, h_m)
+    a_isa = aero.vsound(h_m)
+    t_isa = aero.temperature(h_m)
+    mach = v_isa / a_isa
+    a = np.sqrt(aero.gamma * aero.R * (t_isa + dt))
+    grad = np.where(h_m < H_TROP_M, aero.beta, 0.0)
+    dm = (dv_isa - mach * aero.gamma * aero.R * grad / (2.0 * a_isa)) / a_isa
+    return mach, v_isa, mach * a, a * dm + mach * aero.gamma * aero.R * grad / (2.0 * a), \
+        t_isa / (t_isa + dt)
+
+
+def point_dev(oa, h_m, branch, mass, dt, roc0=None):
+    """:func:`point` (max climb thrust) at ISA + dT; ``roc`` is the pressure-altitude rate."""
+    mass = np.asarray(mass, dtype=float)
+    mach, v_isa, v, dvdhp, ratio = dev_state(np.full_like(mass, float(h_m)), branch, dt)
+    x = 1.0 + v / G0 * dvdhp * ratio
+    tas_kt, alt_ft = _kt(v_isa), np.full_like(mass, float(h_m)) / FT_M
+    thrust = (np.asarray(oa.thrust.climb(tas_kt, alt_ft, 0.0), dtype=float)
+              * truth_temperature_factor(dt) * np.ones_like(mass))
+    dhdt = np.full_like(mass, 10.0) if roc0 is None else roc0 / ratio
+    for _ in range(200):
+        sin_g = dhdt / v
+        drag = np.asarray(oa.drag.clean(mass, tas_kt, alt_ft,
+                                        vs=_fpm(v_isa * sin_g / np.sqrt(1.0 - sin_g**2))),
+                          dtype=float)
+        new = (thrust - drag) * v / (mass * G0 * x)
+        done = np.max(np.abs(new - dhdt)) < 1e-11
+        dhdt = new
+        if done:
+            break
+    else:
+        raise RuntimeError("rate-of-climb iteration did not converge")
+    sin_g = dhdt / v
+    cos_g = np.sqrt(1.0 - sin_g**2)
+    drag = np.asarray(oa.drag.clean(mass, tas_kt, alt_ft, vs=_fpm(v_isa * sin_g / cos_g)),
+                      dtype=float) * np.ones_like(mass)
+    qs = 0.5 * oa.aero.density(h_m) * v_isa**2 * oa.wing_area  # = gamma/2 p M^2 S
+    return {"tas": v, "roc": dhdt * ratio, "x": x, "cos_g": cos_g, "thrust": thrust,
+            "drag": drag, "ff": np.asarray(oa.fuel.at_thrust(thrust), dtype=float)
+            * np.ones_like(mass), "cl": mass * G0 * cos_g / qs, "cd": drag / qs, "mach": mach}
+
+
+def climb_dev(oa, sp, dt, step_ft, step_accel):
+    """:func:`climb` at ISA + dT: (t, m, x) integrated over pressure altitude."""
+    hx = crossover_ft(oa, sp.climb_cas_kt, sp.climb_mach)
+    nw = len(sp.climb_weights_kg)
+    y = np.stack([np.zeros(nw), sp.climb_weights_kg.copy(), np.zeros(nw)])
+    low = ("cas", sp.climb_cas_low_kt * KT_M_S)
+    cas = ("cas", sp.climb_cas_kt * KT_M_S)
+    mach = ("mach", sp.climb_mach)
+
+    def rhs(branch, lo_m, hi_m):
+        last = {}
+
+        def f(h, y):
+            s = point_dev(oa, min(max(h, lo_m + EDGE_M), hi_m - EDGE_M), branch, y[1], dt,
+                          last.get("roc"))
+            last["roc"] = s["roc"]
+            inv = 1.0 / s["roc"]
+            return np.stack([inv, -s["ff"] * inv, s["tas"] * s["cos_g"] * inv])
+        return f
+
+    def levels(y, pieces):
+        out = {}
+        for branch, lv in pieces:
+            out[lv[0]] = y
+            for a, b in zip(lv[:-1], lv[1:], strict=True):
+                n = max(1, math.ceil(abs(b - a) / step_ft - 1e-9))
+                y = rk4(rhs(branch, a * FT_M, b * FT_M), a * FT_M, b * FT_M, y, n)
+                out[b] = y
+        return out, y
+
+    _, y = levels(y, [(low, _grid(sp.climb_start_ft, sp.accel_alt_ft))])
+    h_acc = sp.accel_alt_ft * FT_M
+    v0, v1 = float(dev_state(h_acc, low, dt)[2]), float(dev_state(h_acc, cas, dt)[2])
+    scale = float(oa.aero.vsound(h_acc)) / float(np.sqrt(oa.aero.gamma * oa.aero.R * (
+        oa.aero.temperature(h_acc) + dt)))  # real TAS -> the ISA TAS of the same Mach
+
+    def accel(v, y):
+        m = y[1]
+        tas_kt = _kt(np.full_like(m, v * scale))
+        thrust = (np.asarray(oa.thrust.climb(tas_kt, sp.accel_alt_ft, 0.0), dtype=float)
+                  * truth_temperature_factor(dt))
+        drag = np.asarray(oa.drag.clean(m, tas_kt, sp.accel_alt_ft, vs=0.0), dtype=float)
+        dtdv = m / (thrust - drag)
+        return np.stack([dtdv, -np.asarray(oa.fuel.at_thrust(thrust), dtype=float) * dtdv,
+                         v * dtdv])
+
+    y = rk4(accel, v0, v1, y, max(1, math.ceil(abs(v1 - v0) / step_accel - 1e-9)))
+    states, _ = levels(y, [(cas, _grid(sp.accel_alt_ft, hx)),
+                           (mach, _grid(hx, float(sp.climb_levels_ft[-1])))])
+    return [(h, states[h], point_dev(oa, h * FT_M, mach if h > hx else cas, states[h][1], dt))
+            for h in sp.climb_levels_ft]
+
+
+def converged_climb(oa, sp, dt, label):
+    """The climb table and its truth at ISA + dT (dT = 0: :func:`climb`'s), checked
+    against half the steps."""
+    if dt == 0.0:
+        tab, tru = climb_tables(climb(oa, sp, STEP_FT, STEP_ACCEL_M_S)[0], sp.climb_weights_kg)
+        tab2, _ = climb_tables(climb(oa, sp, STEP_FT / 2, STEP_ACCEL_M_S / 2)[0],
+                               sp.climb_weights_kg)
+    else:
+        tab, tru = climb_tables(climb_dev(oa, sp, dt, STEP_FT, STEP_ACCEL_M_S),
+                                sp.climb_weights_kg)
+        tab2, _ = climb_tables(climb_dev(oa, sp, dt, STEP_FT / 2, STEP_ACCEL_M_S / 2),
+                               sp.climb_weights_kg)
+    change = float(np.max(np.abs(np.subtract(tab["time_min"], tab2["time_min"]))))
+    if change > 0.01:
+        raise RuntimeError(f"{sp.folder} {label}: climb not converged ({change:.2e} min)")
+    return tab, tru, change
+
+
+# Manual-like extra climb tables for training (data.training): (tag, low_cas_kt, cas_kt, mach,
+# dT [K], weights [kg]). Another schedule at two weights (each case has one held-out schedule
+# between its two and one outside), and a warm day on the case's schedule at three weights.
+TRAINING_CLIMBS = {
+    "b737-400": (("310kcas_m079", 250.0, 310.0, 0.79, 0.0, (42500.0, 57500.0)),
+                 ("isa_plus20", 250.0, 280.0, 0.74, 20.0, (40000.0, 50000.0, 60000.0))),
+    "a320": (("270kcas_m072", 250.0, 270.0, 0.72, 0.0, (55000.0, 67500.0)),
+             ("isa_plus20", 250.0, 300.0, 0.78, 20.0, (52500.0, 60000.0, 70000.0))),
+}
+TRAINING_CLIMBS["b737-alt-thrust"] = TRAINING_CLIMBS["b737-400"]
+# Held-out climbs at ISA +-15 K on the case's schedule, with reference tables.
+OFFTABLE_ISA = {"b737-400": (40000.0, 50000.0, 60000.0), "a320": (52500.0, 60000.0, 70000.0)}
+OFFTABLE_ISA["b737-alt-thrust"] = OFFTABLE_ISA["b737-400"]
+
+
+def _isa_word(dt):
+    return f"isa_{'plus' if dt > 0 else 'minus'}{abs(dt):g}"
+
+
+def generate_training_climbs(sp: Spec, out: Path, say) -> dict:
+    """``climb-<tag>.parquet`` (and its truth) of every TRAINING_CLIMBS entry of the case,
+    and ``truth/training_climbs.yaml`` with their schedules and the temperature convention."""
+    base = out / sp.folder
+    rec = {}
+    oa = OpenAP(sp)  # the case's engine (an altitude-only law is fitted on its own schedule)
+    for tag, low, cas, mach, dt, weights in TRAINING_CLIMBS[sp.folder]:
+        s = sp._replace(climb_cas_low_kt=low, climb_cas_kt=cas, climb_mach=mach,
+                        climb_weights_kg=np.array(weights))
+        tab, tru, change = converged_climb(oa, s, dt, tag)
+        write_parquet(base / f"climb-{tag}.parquet", tab)
+        write_parquet(base / "truth" / f"climb_weight-{tag}.parquet", tru)
+        rec[tag] = {"file": f"climb-{tag}.parquet",
+                    "schedule": _schedule_entry(low, cas, mach, sp.accel_alt_ft),
+                    "isa_deviation_k": dt, "weights_kg": list(weights),
+                    "max_time_change_halving_min": float(f"{change:.3g}")}
+        say(f"{sp.folder}/climb-{tag}.parquet: {len(tab['time_min'])} rows")
+    write_yaml(base / "truth" / "training_climbs.yaml",
+               {"training_climbs": rec, "temperature_truth": TRUTH_TEMPERATURE},
+               "# Written by datasets/generate.py: the extra training climbs and the truth's\n"
+               "# convention at an ISA deviation (openap has none).\n")
+    return rec
+
+
+def generate_offtable_isa(sp: Spec, out: Path, say) -> dict:
+    """Held-out ``offtable/climb-isa_plus15.parquet`` and ``climb-isa_minus15.parquet``."""
+    changes = {}
+    s = sp._replace(climb_weights_kg=np.array(OFFTABLE_ISA[sp.folder]))
+    oa = OpenAP(sp)
+    for dt in (15.0, -15.0):
+        name = f"climb-{_isa_word(dt)}"
+        tab, _, changes[name] = converged_climb(oa, s, dt, name)
+        write_parquet(out / sp.folder / "offtable" / f"{name}.parquet", tab)
+        say(f"{sp.folder}/offtable/{name}.parquet: {len(tab['time_min'])} rows")
+    write_yaml(out / sp.folder / "offtable" / "checks-isa.yaml",
+               {"max_time_change_halving_min": {k: _f(v, 12) for k, v in changes.items()},
+                "temperature_truth": TRUTH_TEMPERATURE},
+               f"# Convergence of the ISA-deviation held-out climbs of {sp.folder} (step/2).\n")
+    return changes
+
+
 def main(out_dir: Path | str | None = None, verbose: bool = True,
-         cases: list[str] | tuple[str, ...] | None = None, offtable: bool = True) -> dict:
+         cases: list[str] | tuple[str, ...] | None = None, offtable: bool = True,
+         training: bool = True) -> dict:
     """Write every generated file under ``out_dir`` (default: this folder).
 
     ``cases``: the case folders to generate (default: all of ``CASES``). The shared
@@ -1060,10 +1261,14 @@ def main(out_dir: Path | str | None = None, verbose: bool = True,
         f"{min(jt9d['thrust_lbf']):.0f}..{max(jt9d['thrust_lbf']):.0f} lbf")
 
     checks = {n: generate_case(CASES[n], out, say) for n in names}
+    if training:
+        for n in names:
+            generate_training_climbs(CASES[n], out, say)
     if offtable:
         for n in names:
             if CASES[n].offtable:
                 generate_offtable(CASES[n], out, say)
+                generate_offtable_isa(CASES[n], out, say)
     return checks
 
 

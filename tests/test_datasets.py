@@ -29,9 +29,14 @@ PARQUETS = [
     *(f"b737-alt-thrust/{rel}.parquet" for rel in (
         "climb", "descent", "truth/thrust", "truth/climb_weight", "truth/descent_truth",
         "truth/drag_polar")),
+    # the manual-like training climbs (issue 25): another schedule, and ISA+20
+    *(f"{c}/{d}-{tag}.parquet" for c in ("b737-400", "b737-alt-thrust")
+      for tag in ("310kcas_m079", "isa_plus20") for d in ("climb", "truth/climb_weight")),
 ]
 GENERATED_YAML = ["b737-400/truth/aircraft.yaml", "b737-400/truth/checks.yaml",
-                  "b737-alt-thrust/truth/aircraft.yaml", "b737-alt-thrust/truth/checks.yaml"]
+                  "b737-alt-thrust/truth/aircraft.yaml", "b737-alt-thrust/truth/checks.yaml",
+                  "b737-400/truth/training_climbs.yaml",
+                  "b737-alt-thrust/truth/training_climbs.yaml"]
 WEIGHTS_KG = np.arange(37500.0, 62500.0 + 1.0, 2500.0)
 CLIMB_LEVELS_FT = np.arange(10000.0, 36000.0 + 1.0, 1000.0)
 DESCENT_LEVELS_FT = np.arange(10000.0, 37000.0 + 1.0, 1000.0)
@@ -117,7 +122,45 @@ def test_generator_reproduces_committed_offtable_files(tmp_path):
             assert new.read_text() == old.read_text(), old.name
 
 
-@pytest.mark.parametrize("case", ["b737-400", "a320"])
+@pytest.mark.datasets
+@pytest.mark.slow
+def test_generator_reproduces_the_held_out_isa_climbs(tmp_path):
+    """The held-out ISA +-15 K climbs of the B737-400 (flown with the stated temperature
+    convention), bit for bit."""
+    pytest.importorskip("openap")
+    gen = _generator()
+    gen.generate_offtable_isa(gen.CASES["b737-400"], tmp_path, lambda *a: None)
+    for name in ("climb-isa_plus15.parquet", "climb-isa_minus15.parquet", "checks-isa.yaml"):
+        new, old = tmp_path / "b737-400" / "offtable" / name, B734 / "offtable" / name
+        if name.endswith(".parquet"):
+            _same_parquet(new, old)
+        else:
+            assert new.read_text() == old.read_text()
+
+
+def test_isa_deviation_tables_follow_the_stated_convention():
+    """ISA+20 on the case's schedule: the same Mach as the ISA climb, TAS higher by
+    sqrt(T/T_ISA), the truth thrust the ISA thrust at that (M, Hp) times the stated flat
+    rating; ISA-15 below the corner: the ISA thrust."""
+    rec = load_yaml("b737-400/truth/training_climbs.yaml")
+    law = rec["temperature_truth"]
+    assert (law["corner_k"], law["lapse_per_k"]) != (10.0, 0.006)  # not the case's prior
+    warm, cold = read("b737-400/climb-isa_plus20.parquet"), read("b737-400/climb.parquet")
+    w = 50000.0
+    a, b = (warm["weight_kg"] == w), (cold["weight_kg"] == w)
+    h_m = warm["altitude_ft"][a] * 0.3048
+    ratio = np.sqrt((isa.temperature_k(h_m) + 20.0) / isa.temperature_k(h_m))
+    np.testing.assert_allclose(warm["tas_kt"][a] / cold["tas_kt"][b], ratio, rtol=1e-4)
+    # the thrust against the ISA climb's truth at the same (M, Hp)
+    truth = read("b737-400/truth/climb_weight-isa_plus20.parquet")
+    isa_truth = read("b737-400/truth/climb_weight.parquet")
+    sel, s2 = truth["weight_kg"] == w, isa_truth["weight_kg"] == w
+    np.testing.assert_allclose(truth["mach"][sel], isa_truth["mach"][s2], rtol=1e-12)
+    np.testing.assert_allclose(truth["thrust_n"][sel] / isa_truth["thrust_n"][s2],
+                               1.0 - law["lapse_per_k"] * (20.0 - law["corner_k"]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["b737-400", "a320", "b737-alt-thrust"])
 def test_offtable_scenarios_point_at_held_out_tables(case):
     """Every reference of the scenario file exists in the table format, and no case file
     reads anything under offtable/ (held out of every fit)."""

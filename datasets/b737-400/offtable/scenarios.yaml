@@ -1,6 +1,7 @@
 # Held-out scenarios of b737-400, written by datasets/generate.py: each
 # reference is an off-table table (never used in a fit); the ISA-deviation
-# scenarios have none (openap 2.6.2 has no standard ISA deviation).
+# climbs follow the generator's stated convention (openap 2.6.2 has no
+# standard ISA deviation; checks-isa.yaml).
 scenarios:
 - name: climb-300kcas_m078
   phase: climb
@@ -41,15 +42,11 @@ scenarios:
   phase: climb
   schedule: {low_cas_kt: 250.0, transition_altitude_ft: 10000.0, cas_kt: 280.0, mach: 0.74}
   isa_deviation_k: 15.0
-  start:
-    altitude_ft: 10000.0
-    weights_kg: [40000.0, 50000.0, 60000.0]
   levels_ft: {from: 10000.0, to: 36000.0, step: 1000.0}
+  reference: climb-isa_plus15.parquet
 - name: climb-isa-minus15
   phase: climb
   schedule: {low_cas_kt: 250.0, transition_altitude_ft: 10000.0, cas_kt: 280.0, mach: 0.74}
   isa_deviation_k: -15.0
-  start:
-    altitude_ft: 10000.0
-    weights_kg: [40000.0, 50000.0, 60000.0]
   levels_ft: {from: 10000.0, to: 36000.0, step: 1000.0}
+  reference: climb-isa_minus15.parquet
