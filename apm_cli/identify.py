@@ -67,6 +67,7 @@ class Rows:
     schedule: dict | None = None  # the speed schedule its rows fly, for the record
     key: str = ""  # the case key that names the table: data.climb, data.training[0], ...
     isa_deviation_k: float = 0.0  # the day the table was flown at
+    profile: np.ndarray | None = None  # a climb's initial weight per row (one profile each)
 
     @property
     def size(self) -> int:
@@ -103,7 +104,8 @@ def table_rows(phase: str, table: dict, schedule, thrust_model, wing_area_m2: fl
     return Rows(phase, h_ft, mass, tas, mach, factor, q,
                 thrust_model.thrust_n(mach, h_m, 1.0), rate,
                 physics.lift_coefficient(mass, gamma, q, wing_area_m2), phase != "climb",
-                source, dataclasses.asdict(schedule), key, float(isa_deviation_k))
+                source, dataclasses.asdict(schedule), key, float(isa_deviation_k),
+                np.asarray(table["weight_kg"], dtype=float) if phase == "climb" else None)
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,12 @@ class Settings:
     # The climb rating's temperature law (corner K, lapse 1/K; models/thrust_temperature.py):
     # the case's engines.temperature; fitted around it when a table lies above the corner.
     temperature: tuple[float, float] = (tt.DEFAULT_CORNER_K, tt.DEFAULT_LAPSE_PER_K)
+    temperature_sigma: tuple[float, float] = tt.PRIOR_SIGMA  # the law's prior spread
+    # A Mach slope per knot ("auto": when the climbs fly two speed schedules, which tie
+    # Mach to altitude differently; "off"), shrunk towards the reference engine's Mach
+    # shape by ``mach_smoothing`` (None: chosen by leave-one-table-out cross-validation).
+    mach_shape: str = "auto"
+    mach_smoothing: float | None = None
 
 
 @dataclass
@@ -149,6 +157,7 @@ class Problem:
     idle_range_ft: tuple[float, float] = (0.0, 1.0)
     idle_knots_ft: tuple[float, ...] = ()
     names: list[str] = field(default_factory=list)
+    mach_knots: bool = False  # the Mach slope per knot (Settings.mach_shape)
 
     def __post_init__(self):
         h = np.concatenate([r.altitude_ft for r in self.rows])
@@ -165,8 +174,12 @@ class Problem:
         # while the idle thrust itself does not.
         self.idle_knots_ft = (phys.band_knots(*self.idle_range_ft, 2, s.breaks_ft)
                               if s.idle_altitude_term else ())
-        self.names = ([f"s_{k:.0f}ft" + ("+" if k in self.knots_ft[:i] else "")
-                       for i, k in enumerate(self.knots_ft)]
+        climbs = {(r.schedule or {}).get("cas_kt", 0) for r in self.rows if not r.idle}
+        self.mach_knots = s.mach_shape == "auto" and len(climbs) > 1
+        tag = [f"{k:.0f}ft" + ("+" if k in self.knots_ft[:i] else "")
+               for i, k in enumerate(self.knots_ft)]
+        self.names = ([f"s_{t}" for t in tag] + ([f"m_{t}" for t in tag] if self.mach_knots
+                                                 else [])
                       + (["s_mach"] if s.mach_term else [])
                       + self.polar_names
                       + ([f"idle_{a:.0f}ft" + ("+" if a in self.idle_knots_ft[:i] else "")
@@ -205,13 +218,18 @@ class Problem:
         return self.idle_basis(altitude_ft) @ theta[-self.n_idle:]
 
     @property
+    def n_mach(self) -> int:
+        return len(self.knots_ft) if self.mach_knots else 0
+
+    @property
     def n_thrust(self) -> int:
-        return len(self.knots_ft) + int(self.settings.mach_term)
+        return len(self.knots_ft) + self.n_mach + int(self.settings.mach_term)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo_s, hi_s = self.settings.correction_bounds
-        lo = [lo_s] * len(self.knots_ft) + ([-2.0] if self.settings.mach_term else [])
-        hi = [hi_s] * len(self.knots_ft) + ([2.0] if self.settings.mach_term else [])
+        nk, nm = len(self.knots_ft), self.n_mach
+        lo = [lo_s] * nk + [-3.0] * nm + ([-2.0] if self.settings.mach_term else [])
+        hi = [hi_s] * nk + [3.0] * nm + ([2.0] if self.settings.mach_term else [])
         lo += [0.0] * (self.n_polar + self.n_idle)
         hi += [0.2] * (self.n_polar - 1) + [200.0] + [self.settings.idle_max] * self.n_idle
         return np.array(lo), np.array(hi)
@@ -219,8 +237,8 @@ class Problem:
     def typical(self, theta) -> np.ndarray:
         """Scale of each parameter for the identifiability study: its own size, with a
         floor where it may sit at zero."""
-        floor = np.array([0.1] * len(self.knots_ft) + ([0.1] if self.settings.mach_term
-                                                       else [])
+        floor = np.array([0.1] * len(self.knots_ft) + [0.5] * self.n_mach
+                         + ([0.1] if self.settings.mach_term else [])
                          + [1e-3] * (self.n_polar - 1) + [1.0] + [0.01] * self.n_idle)
         return np.maximum(np.abs(theta), floor)
 
@@ -232,6 +250,8 @@ class Problem:
                                                         r.factor))
         basis = phys.hat_basis(r.altitude_ft, self.knots_ft)
         thrust_cols = [basis]
+        if self.mach_knots:
+            thrust_cols.append(basis * (r.mach - self.mach_ref)[:, None])
         if self.settings.mach_term:
             thrust_cols.append((r.mach - self.mach_ref)[:, None])
         rating = tt.thrust_temperature_factor(r.isa_deviation_k, *self.settings.temperature)
@@ -279,14 +299,35 @@ class Problem:
             rows[:, -self.n_idle:] = np.eye(self.n_idle) * (self.settings.prior_rate_sigma_ft_min
                                                             / prior[1])
             blocks.append(rows)
+        if self._shrink:
+            rows = np.zeros((self.n_mach, theta.size))
+            nk = len(self.knots_ft)
+            # (a ridge: smoothness across altitude measured worse against the truth)
+            rows[:, nk:nk + self.n_mach] = np.eye(self.n_mach) * self._shrink
+            blocks.append(rows)
         return np.vstack(blocks)
+
+    @property
+    def _shrink(self) -> float:
+        """Weight of the rows that pull each Mach slope m_j to 0 (the reference engine's
+        Mach shape): sqrt(lambda N) x the RMS rate change [ft/min] of a 100 % thrust
+        change, so lambda is dimensionless (lambda ~ dM^2 weighs them like the data)."""
+        lam = self.settings.mach_smoothing
+        if not self.mach_knots or not lam:
+            return 0.0
+        per = np.concatenate([c[0][:, :len(self.knots_ft)].sum(axis=1) for c in self._cols])
+        return float(np.sqrt(lam * per.size * np.mean(per ** 2)))
 
     def _prior(self, theta):
         prior = self.settings.idle_prior
-        if prior is None:
-            return []
-        return [self.settings.prior_rate_sigma_ft_min * (theta[-self.n_idle:] - prior[0])
-                / prior[1]]
+        out = []
+        if prior is not None:
+            out.append(self.settings.prior_rate_sigma_ft_min * (theta[-self.n_idle:] - prior[0])
+                       / prior[1])
+        if self._shrink:
+            nk = len(self.knots_ft)
+            out.append(self._shrink * theta[nk:nk + self.n_mach])
+        return out
 
     def n_data(self) -> int:
         return sum(r.size for r in self.rows)
@@ -306,17 +347,24 @@ class Problem:
                                   self.settings.technology_factor,
                                   (float(cl.min()), float(cl.max())))
 
+    def mach_values(self, theta) -> tuple[float, ...]:
+        nk = len(self.knots_ft)
+        return tuple(float(x) for x in theta[nk:nk + self.n_mach])
+
+    def mach_slope(self, theta) -> float:
+        return float(theta[len(self.knots_ft) + self.n_mach]) if self.settings.mach_term else 0.0
+
     def thrust(self, theta, base) -> phys.CorrectedThrust:
         nk = len(self.knots_ft)
-        slope = float(theta[nk]) if self.settings.mach_term else 0.0
         return phys.CorrectedThrust(base, tuple(float(k) for k in self.knots_ft),
-                                    tuple(float(x) for x in theta[:nk]), slope, self.mach_ref)
+                                    tuple(float(x) for x in theta[:nk]), self.mach_slope(theta),
+                                    self.mach_ref, self.mach_values(theta))
 
     def correction(self, theta, r: Rows) -> np.ndarray:
         nk = len(self.knots_ft)
-        slope = float(theta[nk]) if self.settings.mach_term else 0.0
-        return phys.thrust_correction(r.altitude_ft, r.mach, theta[:nk], self.knots_ft, slope,
-                                      self.mach_ref)
+        return phys.thrust_correction(r.altitude_ft, r.mach, theta[:nk], self.knots_ft,
+                                      self.mach_slope(theta), self.mach_ref,
+                                      self.mach_values(theta))
 
 
 @dataclass
@@ -326,6 +374,7 @@ class Fit:
     free: np.ndarray          # which parameters were fitted (the idle fraction may be fixed)
     profile: list[tuple[float, float]]   # (f, data RMS ft/min) over the grid
     status: str
+    study: dict = field(default_factory=dict)  # fit_case: the Mach smoothing, temperature law
 
     @property
     def idle_fraction(self) -> float:
@@ -340,8 +389,9 @@ class Fit:
         return dict(zip(self.problem.names, map(float, self.theta), strict=True))
 
 
-def _solve_linear(problem: Problem, f: float):
-    """The global optimum of every parameter but ``f`` (bounded linear least squares)."""
+def _solve_linear(problem: Problem, f: float, keep=None):
+    """The global optimum of every parameter but ``f`` (bounded linear least squares);
+    ``keep``: a mask of the residual's rows to fit on (cross-validation), default all."""
     ni = problem.n_idle
     theta = np.zeros(len(problem.names))
     theta[-ni:] = f
@@ -351,6 +401,8 @@ def _solve_linear(problem: Problem, f: float):
                                20.0, np.broadcast_to(f, (ni,))])[:-ni]
     A = problem.jacobian(theta)[:, :-ni] * sc
     b = -problem.residual(theta)  # residual at zero parameters = -obs (+ prior, constant)
+    if keep is not None:
+        A, b = A[keep], b[keep]
     res = lsq_linear(A, b, bounds=(lo[:-ni] / sc, hi[:-ni] / sc), method="bvls", tol=1e-15,
                      max_iter=None)
     theta[:-ni] = res.x * sc
@@ -497,9 +549,10 @@ def record(fit_: Fit, with_study: bool = True) -> dict:
         "tables": table_records(fit_),
         "thrust_correction": {"knots_ft": list(p.knots_ft),
                               "values": [float(x) for x in fit_.theta[:len(p.knots_ft)]],
-                              "mach_slope": (float(fit_.theta[len(p.knots_ft)])
-                                             if s.mach_term else 0.0),
+                              "mach_slope": p.mach_slope(fit_.theta),
                               "mach_ref": p.mach_ref,
+                              **({"mach_values": list(p.mach_values(fit_.theta))}
+                                 if p.mach_knots else {}),
                               "bounds": list(s.correction_bounds)},
         "polar": p.polar(fit_.theta).record(),
         "idle_fraction": fit_.idle_fraction,
@@ -516,6 +569,15 @@ def record(fit_: Fit, with_study: bool = True) -> dict:
              if r.phase == ph]) ** 2))) for ph in dict.fromkeys(r.phase for r in p.rows)},
         "idle_profile": [{"idle_fraction": f, "rms_ft_min": e} for f, e in fit_.profile],
         "status": fit_.status,
+        # parameter by parameter: value, standard error, and whether tables or a prior
+        "parameters": parameter_errors(fit_),
+        "temperature_law": fit_.study.get("temperature") or {
+            "parameters": [{"name": n, "value": float(v), "se": None, "determined_by": "prior"}
+                           for n, v in zip(("corner_k", "lapse_per_k"), s.temperature,
+                                           strict=True)],
+            "note": "no table above ISA: the case's engines.temperature"},
+        **({"mach_smoothing": fit_.study["mach_smoothing"]}
+           if "mach_smoothing" in fit_.study else {}),
     }
     if with_study:
         rec["identifiability"] = identifiability(fit_)
@@ -697,3 +759,157 @@ def table_effects(case, reference, settings: Settings,
         return []
     return [subset_effect(label, f) for label, f in
             table_subset_fits(case, reference, settings, sources, full)]
+
+
+# --- what the other climb tables determine (issue 25) -----------------------------------
+SMOOTHING_GRID = tuple(10.0 ** np.arange(-6, 2))  # lambda of Problem._shrink, and 0
+
+
+def _folds(p: Problem) -> list[np.ndarray]:
+    """Leave-one-table-out folds over the data rows: each descent table, and each climb
+    table per initial weight (a climb table is one profile per weight, each a table of
+    its own in a manual)."""
+    out, start = [], 0
+    for r in p.rows:
+        ids = np.zeros(r.size) if r.profile is None else r.profile
+        for w in np.unique(ids):
+            mask = np.zeros(p.n_data(), dtype=bool)
+            mask[start:start + r.size] = ids == w
+            out.append(mask)
+        start += r.size
+    return out
+
+
+def choose_mach_smoothing(p: Problem, idle) -> tuple[float, list[dict]]:
+    """lambda of the Mach slopes by leave-one-table-out cross-validation: for each lambda
+    the linear problem (idle values fixed at ``idle``) fitted without each fold predicts
+    its rows; the lambda of the least mean square rate error on the left-out rows."""
+    curve = []
+    for lam in (0.0, *SMOOTHING_GRID):
+        q = replace(p, settings=replace(p.settings, mach_smoothing=lam))
+        n, sse = q.n_data(), 0.0
+        for fold in _folds(q):
+            keep = np.r_[~fold, np.ones(q.residual(np.zeros(len(q.names))).size - n, bool)]
+            theta = _solve_linear(q, np.asarray(idle, dtype=float), keep)
+            sse += float(np.sum(q.residual(theta)[:n][fold] ** 2))
+        curve.append({"lambda": lam, "cv_rms_ft_min": float(np.sqrt(sse / n))})
+    best = min(curve, key=lambda c: c["cv_rms_ft_min"])
+    return best["lambda"], curve
+
+
+def _temperature_fit(build, settings: Settings, start=None):
+    """The rating's temperature law (corner, lapse) fitted with every other parameter:
+    the profile of the rate misfit over the law plus its Gaussian prior (the case's
+    engines.temperature, spread Settings.temperature_sigma), by least squares from
+    ``start`` (default the prior)."""
+    x0, sig = np.array(settings.temperature), np.array(settings.temperature_sigma)
+    p0 = build(settings)
+    # the prior's weight: the model-error level, the misfit of the fit on the tables the
+    # law does not touch (at or below ISA), at least 1 ft/min (a manual's rate precision)
+    cold = replace(p0, rows=[r for r in p0.rows if r.isa_deviation_k <= 0])
+    cold.__post_init__()
+    rate_sigma = max(1.0, (lambda f: f.problem.data_rms_ft_min(f.theta))(fit(cold)))
+    cache = {}
+
+    def inner(x):
+        key = tuple(np.round(x, 12))
+        if key not in cache:
+            cache[key] = fit(build(replace(settings, temperature=(float(x[0]), float(x[1])))))
+        return cache[key]
+
+    def fun(x):
+        f = inner(x)
+        return np.r_[f.problem.residual(f.theta)[:f.problem.n_data()], rate_sigma * (x - x0) / sig]
+
+    res = least_squares(fun, x0 if start is None else np.asarray(start), bounds=([-30.0, 0.0], [40.0, 0.05]), x_scale=sig,
+                        diff_step=1e-4, max_nfev=60)
+    J = res.jac
+    cov = np.linalg.pinv(J.T @ J) * rate_sigma ** 2
+    se = np.sqrt(np.diag(cov))
+    best = inner(res.x)
+    dts = sorted({r.isa_deviation_k for r in best.problem.rows if r.isa_deviation_k})
+    g = [float(tt.thrust_temperature_factor(d, *res.x)) for d in dts]
+    grad = [np.array([tt.thrust_temperature_factor(d, res.x[0] + e[0], res.x[1] + e[1]) - gi
+                      for e in np.eye(2) * [1e-4, 1e-7]]) / [1e-4, 1e-7]
+            for d, gi in zip(dts, g, strict=True)]
+    study = {
+        "form": "T_max(dT) = T_max,ISA (1 - clip(lapse (dT - corner), 0, 0.4)) "
+                "(models/thrust_temperature.py)",
+        "parameters": [_param(n, v, e, s_) for n, v, e, s_ in
+                       zip(("corner_k", "lapse_per_k"), res.x, se, sig, strict=True)],
+        "prior": {"corner_k": float(x0[0]), "lapse_per_k": float(x0[1]),
+                  "sigma": [float(x) for x in sig],
+                  "source": "the case's engines.temperature; spread models/thrust_temperature"
+                            ".PRIOR_SIGMA"},
+        "thrust_ratio": [{"isa_deviation_k": d, "value": gi,
+                          "se": float(np.sqrt(gr @ cov @ gr))}
+                         for d, gi, gr in zip(dts, g, grad, strict=True)],
+        "rate_sigma_ft_min": rate_sigma, "status": res.message,
+    }
+    return best, study
+
+
+def _param(name, value, se, prior_sigma=None) -> dict:
+    """A parameter with its standard error and what determined it, by the tables' share
+    of its precision, 1 - se^2 / prior_sigma^2 (1 without a prior): the tables from 0.75,
+    the prior under 0.25, both between."""
+    share = 1.0 if prior_sigma is None else max(0.0, 1.0 - (se / prior_sigma) ** 2)
+    by = "tables" if share >= 0.75 else "prior" if share < 0.25 else "tables and prior"
+    return {"name": name, "value": float(value), "se": float(se), "determined_by": by,
+            "tables_share": float(share),
+            **({} if prior_sigma is None else {"prior_sigma": float(prior_sigma)})}
+
+
+def parameter_errors(fit_: Fit) -> list[dict]:
+    """Every fitted parameter with its standard error (Gauss-Newton, the rate misfit per
+    row as the noise) and whether the tables or a prior (the idle prior, the Mach slopes'
+    shrinkage) determined it."""
+    p, th = fit_.problem, fit_.theta
+    n = p.n_data()
+    J = p.jacobian(th)
+    sigma = p.data_rms_ft_min(th)
+    free = fit_.free.copy()
+    cov = np.full((th.size, th.size), np.nan)
+    cov[np.ix_(free, free)] = np.linalg.pinv(J[:, free].T @ J[:, free]) * sigma ** 2
+    prior = np.sum(J[n:] ** 2, axis=0)  # precision the prior rows give, per parameter
+    out = []
+    for i, name in enumerate(p.names):
+        if not free[i]:
+            continue
+        ps = sigma / np.sqrt(prior[i]) if prior[i] > 0 else None
+        out.append(_param(name, th[i], np.sqrt(cov[i, i]), ps))
+    return out
+
+
+def fit_case(case, reference, settings: Settings, sources: list[TableSource]) -> Fit:
+    """The identification of :func:`fit` with what the other climb tables determine: the
+    Mach slopes' smoothing by cross-validation when the climbs fly two schedules, and the
+    temperature law when a table lies above ISA (else the case's law, as before)."""
+    def build(s):
+        return case_problem(case, reference, s, sources[0].table, sources[1].table, sources[2:])
+
+    p = build(settings)
+    study: dict = {}
+    warm = any(r.isa_deviation_k > 0 for r in p.rows)
+    start = None
+    if p.mach_knots and settings.mach_smoothing is None:
+        # cross-validated at the fitted law (a wrong law's misfit would swamp it)
+        first = (_temperature_fit(build, replace(settings, mach_smoothing=0.0))[0] if warm
+                 else fit(p))  # (its problem has the idle prior's rate sigma)
+        lam, curve = choose_mach_smoothing(first.problem, first.idle_values)
+        settings = replace(settings, mach_smoothing=lam)
+        start = first.problem.settings.temperature
+        study["mach_smoothing"] = {"lambda": lam, "cross_validation": curve,
+                                   "folds": len(_folds(p))}
+    if warm:
+        best, study["temperature"] = _temperature_fit(build, settings, start)
+    else:
+        best = fit(build(settings))
+    best.study = study
+    return best
+
+
+def temperature_law(rec: dict) -> tuple[float, float]:
+    """(corner K, lapse 1/K) of identification.json: fitted, or the case's prior."""
+    v = {p["name"]: float(p["value"]) for p in rec["temperature_law"]["parameters"]}
+    return v["corner_k"], v["lapse_per_k"]

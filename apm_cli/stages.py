@@ -8,6 +8,8 @@ lineage (:func:`apm_cli.lineage.stage`); it reads earlier stages' artefacts thro
 
 from __future__ import annotations
 
+import dataclasses
+
 import functools
 import hashlib
 import time
@@ -383,8 +385,10 @@ def identification(case: Case, out: Path, started: float, inputs: list) -> dict:
     reference = store.load_reference_thrust(case, out)
     settings = identify.settings_for(case)
     sources = identify.case_tables(case)  # read once, for the fit and the table study
-    fit = identify.fit(identify.case_problem(case, reference, settings, sources[0].table,
-                                             sources[1].table, sources[2:]))
+    fit = identify.fit_case(case, reference, settings, sources)  # + Mach shape, temperature
+    fitted = fit.problem.settings  # the law and smoothing fitted, for the table study
+    settings = dataclasses.replace(settings, temperature=fitted.temperature,
+                                   mach_smoothing=fitted.mach_smoothing)
     record = {"stage": "derive-drag", "model": "joint identification", "method": case.method,
               **identify.record(fit),
               # what each extra table adds (a few fits of ~20 ms; docs/identification.md)

@@ -86,7 +86,8 @@ def load_thrust(case: Case, out: Path):
     with _model_from(out / "identification.json", "derive-drag"):
         c = rec["thrust_correction"]
         return phys.CorrectedThrust(base, tuple(c["knots_ft"]), tuple(c["values"]),
-                                    float(c["mach_slope"]), float(c["mach_ref"]))
+                                    float(c["mach_slope"]), float(c["mach_ref"]),
+                                    tuple(map(float, c.get("mach_values", ()))))
 
 
 def load_identification(out: Path) -> dict:

@@ -46,6 +46,9 @@ data:                                # relative to this file
        schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 260, mach: 0.74}}
     - {phase: descent, table: ../datasets/a320/descent-260kcas_m074-56000kg.parquet,
        schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 260, mach: 0.74}}
+    - {phase: climb, table: ../datasets/a320/climb-270kcas_m072.parquet,
+       schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 270, mach: 0.72}}
+    - {phase: climb, table: ../datasets/a320/climb-isa_plus20.parquet, isa_deviation_k: 20}
 
 schedules:                           # as generated (datasets/a320/truth/aircraft.yaml)
   climb: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 300, mach: 0.78}

@@ -38,6 +38,9 @@ data:                                # relative to this file
        schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 290, mach: 0.70}}
     - {phase: descent, table: ../datasets/b737-400/descent-290kcas_m070-45000kg.parquet,
        schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 290, mach: 0.70}}
+    - {phase: climb, table: ../datasets/b737-400/climb-310kcas_m079.parquet,
+       schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 310, mach: 0.79}}
+    - {phase: climb, table: ../datasets/b737-400/climb-isa_plus20.parquet, isa_deviation_k: 20}
 
 schedules:
   climb: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 280, mach: 0.74}

@@ -32,6 +32,10 @@ data:                                # relative to this file
   climb: ../datasets/b737-alt-thrust/climb.parquet
   descent: ../datasets/b737-alt-thrust/descent.parquet
   truth: ../datasets/b737-alt-thrust/truth
+  training:                          # other climb tables of the manual (joint identification)
+    - {phase: climb, table: ../datasets/b737-alt-thrust/climb-310kcas_m079.parquet,
+       schedule: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 310, mach: 0.79}}
+    - {phase: climb, table: ../datasets/b737-alt-thrust/climb-isa_plus20.parquet, isa_deviation_k: 20}
 
 schedules:
   climb: {low_cas_kt: 250, transition_altitude_ft: 10000, cas_kt: 280, mach: 0.74}

@@ -37,7 +37,11 @@ def test_truth_thrust_has_no_mach_dependence_and_one_table_each():
     bada = law["c1_n"] * (1 - h / law["c2_ft"] + law["c3_per_ft2"] * h**2) / 2  # per engine
     np.testing.assert_allclose(grid["thrust_climb_n"], bada, rtol=1e-9)
     case = load_case(CONFIG)
-    assert not case.data.training and case.uses("joint_identification")
+    # one descent table; besides its climb the manual-like other climbs (issue 25): another
+    # schedule and ISA+20
+    assert [(t.phase, t.isa_deviation_k) for t in case.data.training] == [("climb", 0.0),
+                                                                          ("climb", 20.0)]
+    assert case.uses("joint_identification")
     # the same case file as the B737-400's, but for its data
     base = yaml.safe_load((CONFIGS / "b737-400.yaml").read_text())
     this = yaml.safe_load(CONFIG.read_text())

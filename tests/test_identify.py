@@ -16,6 +16,18 @@ from apm_cli.config import load_case
 from apm_cli.models import physical as phys
 from apm_cli.units import m_s_to_ft_min
 
+
+@pytest.fixture(scope="module")
+def case(case):
+    """The bundled case with its descent training tables only: these tests are about the
+    identification on one climb schedule at ISA with the Settings given (the other climb
+    tables, their Mach shape and temperature law: test_temperature_mach.py)."""
+    import dataclasses
+
+    keep = tuple(t for t in case.data.training if t.phase == "descent")
+    return dataclasses.replace(case, data=dataclasses.replace(case.data, training=keep))
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -153,9 +165,13 @@ def test_joint_identification_feeds_the_prediction(joint_build):
     ident = art.read_json(out / "identification.json")
     assert ident["provenance"]["config"]["sha256"] == case.sha256
     assert summary["fit-drag"]["selected"] == "physical"
-    # the bundled case's three extra descents: primary only, each alone, all of them
-    assert len(case.data.training) == 3
-    assert [e["rows"] for e in ident["table_effects"]] == [325, 353, 353, 353, 409]
+    # the bundled case's three extra descents and two extra climbs (another schedule, ISA+20):
+    # primary only, each alone, all of them
+    assert len(case.data.training) == 5
+    assert [e["rows"] for e in ident["table_effects"]] == [325, 353, 353, 353, 379, 406, 544]
+    law = {p["name"]: p for p in ident["temperature_law"]["parameters"]}
+    assert set(law) == {"corner_k", "lapse_per_k"} and law["lapse_per_k"]["se"] > 0
+    assert ident["mach_smoothing"]["folds"] == 20  # 11 + 2 + 3 climb weights, 4 descents
     assert summary["predict-climb"]["polar"] == "physical"
     assert summary["predict-climb"]["failures"] == []
     assert summary["predict-descent"]["failures"] == []
@@ -167,8 +183,9 @@ def test_joint_identification_feeds_the_prediction(joint_build):
     climb, _ = art.read_parquet(out / "climb_prediction.parquet")
     ref = store.load_reference_thrust(case, out)
     h_m = climb["altitude_ft"] * 0.3048
-    s = phys.hat_basis(climb["altitude_ft"], ident["thrust_correction"]["knots_ft"]) @ np.array(
-        ident["thrust_correction"]["values"])
+    c = ident["thrust_correction"]
+    s = phys.thrust_correction(climb["altitude_ft"], climb["mach"], c["values"], c["knots_ft"],
+                               c["mach_slope"], c["mach_ref"], c["mach_values"])
     np.testing.assert_allclose(climb["thrust_n"], ref.thrust_n(climb["mach"], h_m) * s,
                                rtol=1e-12)
 
@@ -315,8 +332,10 @@ def test_scenario_models_are_the_joint_identifications(joint_build):
     h_m = h_ft * 0.3048
     mach = np.full(h_ft.shape, 0.7)
     ref = store.load_reference_thrust(case, out)
-    s = phys.hat_basis(h_ft, ident["thrust_correction"]["knots_ft"]) @ np.array(
-        ident["thrust_correction"]["values"])
+    c = ident["thrust_correction"]
+    s = phys.thrust_correction(h_ft, mach, c["values"], c["knots_ft"], c["mach_slope"],
+                               c["mach_ref"], c.get("mach_values", ()))
+    assert len(c.get("mach_values", ())) == len(c["values"])  # two climb schedules: Mach shape
     np.testing.assert_allclose(descent.thrust.thrust_n(mach, h_m), ref.thrust_n(mach, h_m) * s,
                                rtol=1e-12)
     np.testing.assert_allclose(descent.throttle(h_ft), phys.IdleSchedule(

@@ -23,7 +23,8 @@ from apm_cli.units import ft_to_m, m_s_to_ft_min, m_s_to_kt
 FAST = SpeedSchedule(250.0, 10000.0, 310.0, 0.79)
 
 
-def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None) -> dict:
+def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None, mach_values=(),
+               mach_ref=0.0) -> dict:
     """The bundled climb's states at ``weights_kg`` flown by the known model at ISA + dt
     with the temperature law ``law`` (corner K, lapse 1/K), straight from the physics of
     apm_cli/isa_deviation.py: the table's rate is the pressure-altitude rate."""
@@ -39,7 +40,7 @@ def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None) -> dict:
     x = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(schedule, h_m, dt, mach), h_m, dt)
     q = isa.dynamic_pressure_pa(mach, h_m)
     a = case.aircraft
-    thrust = (phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS)
+    thrust = (phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, mach_ref, mach_values)
               * thrust_model.thrust_n(mach, h_m, 1.0) * thrust_temperature_factor(dt, *law))
     rate = np.zeros_like(h_ft)
     for _ in range(100):
@@ -76,3 +77,113 @@ def test_a_warm_day_climb_on_the_known_law_recovers_the_known_model(case, refere
         as_isa))
     assert idf.table_records(wrong)[2]["rms_ft_min"] > 20.0
     assert idf.table_records(wrong)[2]["isa_deviation_k"] == 0.0
+
+
+class Shaped:
+    """The reference engine times the known Mach shape's share of the correction (so that
+    test_training_tables' descents, which apply S_TRUE, carry the Mach shape too)."""
+
+    def __init__(self, base, mach_values, mach_ref):
+        self.base, self.m, self.ref = base, mach_values, mach_ref
+
+    def thrust_n(self, mach, h_m, throttle=1.0):
+        h_ft = np.asarray(h_m) / 0.3048
+        full = phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, self.ref, self.m)
+        return self.base.thrust_n(mach, h_m, throttle) * full / phys.thrust_correction(
+            h_ft, mach, S_TRUE, KNOTS)
+
+
+M_TRUE = (-0.3, -0.1, 0.2, 0.4)  # a Mach shape unlike the reference engine's
+TRUE_LAW = (4.0, 0.009)  # not the case's prior (10 K, 0.006 /K)
+
+
+def tables(case, reference, dts, mach_values=(), mach_ref=0.0, fast=True):
+    """The known model's tables: the primary climb and descent, a descent at another
+    mass, ISA + dT climbs on the case's schedule and (``fast``) a climb at 310 kt / M0.79,
+    all at three weights, flown with TRUE_LAW and the Mach shape ``mach_values``."""
+    w = np.unique(art.read_table(case.data.climb, "climb")["weight_kg"])
+    engine = Shaped(reference, mach_values, mach_ref)  # the descents' idle x the same thrust
+    def climb(dt, sched=None, weights=w):
+        return warm_climb(case, reference, dt, TRUE_LAW, weights, sched, mach_values, mach_ref)
+    extra = [idf.TableSource("descent", synthetic_descent(case, engine, case.descent_schedule,
+                                                          56000.0),
+                             case.descent_schedule, "heavy", "data.training[0]")]
+    extra += [idf.TableSource("climb", climb(dt, None, w[[1, 5, 9]]), case.climb_schedule,
+                              f"isa{dt:+g}", f"data.training[{i + 1}]", dt)
+              for i, dt in enumerate(dts)]
+    if fast:
+        extra.append(idf.TableSource("climb", climb(0.0, FAST, w[[2, 8]]), FAST, "fast",
+                                     "data.training[9]"))
+    return climb(0.0), synthetic_descent(case, engine, case.descent_schedule, 50000.0), extra
+
+
+def build(case, reference, settings, sources):
+    return idf.fit_case(case, reference, settings, [
+        idf.TableSource("climb", sources[0], case.climb_schedule, "c", "data.climb"),
+        idf.TableSource("descent", sources[1], case.descent_schedule, "d", "data.descent"),
+        *sources[2]])
+
+
+def law_of(fit):
+    return {p["name"]: p for p in fit.study["temperature"]["parameters"]}
+
+
+def test_two_warm_days_determine_the_temperature_law(case, reference):
+    """ISA+10 and ISA+20 (both above the corner): the known corner and lapse, from the
+    tables (their share of the precision near 1), the prior (10 K, 0.006) left behind."""
+    fit = build(case, reference, SETTINGS, tables(case, reference, (10.0, 20.0), fast=False))
+    law = law_of(fit)
+    # (the outer fit's finite differences over inner fits: a few 0.01 K)
+    assert law["corner_k"]["value"] == pytest.approx(TRUE_LAW[0], abs=0.05)
+    assert law["lapse_per_k"]["value"] == pytest.approx(TRUE_LAW[1], rel=5e-3)
+    assert {p["determined_by"] for p in law.values()} == {"tables"}
+    assert fit.problem.data_rms_ft_min(fit.theta) < 0.5
+    rec = idf.record(fit, with_study=False)
+    assert idf.temperature_law(rec) == pytest.approx(TRUE_LAW, rel=5e-3)
+
+
+def test_one_warm_day_determines_one_thrust_ratio_and_the_prior_the_rest(case, reference):
+    """ISA+20 alone: the tables fix T(ISA+20)/T(ISA) (to 1e-5) but not corner and lapse
+    apart; the record says so (tables and prior), and the ratio is the truth's."""
+    fit = build(case, reference, SETTINGS, tables(case, reference, (20.0,), fast=False))
+    law = law_of(fit)
+    ratio = fit.study["temperature"]["thrust_ratio"][0]
+    assert ratio["value"] == pytest.approx(thrust_temperature_factor(20.0, *TRUE_LAW), abs=1e-5)
+    assert {p["determined_by"] for p in law.values()} == {"tables and prior"}
+    assert law["corner_k"]["value"] != pytest.approx(TRUE_LAW[0], abs=0.5)
+    # an ISA-only case keeps the case's law, as the prior
+    isa = idf.record(build(case, reference, SETTINGS, tables(case, reference, (), fast=False)),
+                     with_study=False)
+    assert idf.temperature_law(isa) == pytest.approx(idf.Settings().temperature)
+    assert {p["determined_by"] for p in isa["temperature_law"]["parameters"]} == {"prior"}
+
+
+def test_a_second_schedule_determines_the_mach_shape(case, reference):
+    """A climb at 310 kt / M0.79 besides the case's 280 / M0.74, the known thrust with its
+    own Mach slope per knot: recovered (cross-validation keeps the shrinkage negligible),
+    with the known law from two warm days; one schedule only: no Mach slopes."""
+    ref_mach = 0.6  # the problem's M_ref is the middle of its Mach range: read it first
+    srcs = tables(case, reference, (10.0, 20.0), M_TRUE, ref_mach)
+    p = idf.case_problem(case, reference, SETTINGS, srcs[0], srcs[1], srcs[2])
+    srcs = tables(case, reference, (10.0, 20.0), M_TRUE, p.mach_ref)
+    fit = build(case, reference, SETTINGS, srcs)
+    assert fit.problem.mach_knots
+    sm = fit.study["mach_smoothing"]
+    # folds: the primary climb's 11 weights, 2 descents, 3 + 3 warm and 2 fast climbs
+    assert sm["lambda"] <= 1e-4 and sm["folds"] == 11 + 2 + 3 + 3 + 2
+    np.testing.assert_allclose(fit.problem.mach_values(fit.theta), M_TRUE, atol=2e-3)
+    np.testing.assert_allclose(fit.theta[:4], S_TRUE, atol=1e-3)
+    one = build(case, reference, SETTINGS, tables(case, reference, (20.0,), fast=False))
+    assert not one.problem.mach_knots and "mach_smoothing" not in one.study
+
+
+def test_the_report_says_what_determined_each_parameter(case, reference):
+    from apm_cli.report import identification as rep
+
+    fit = build(case, reference, SETTINGS, tables(case, reference, (20.0,)))
+    rec = idf.record(fit, with_study=False)
+    text = rep.markdown(rec)
+    assert "Parameters:" in text and "ISA+20 K" in text
+    cells = {c[0]: c for c in rep.param_cells(rec)}
+    assert cells["corner_k"][3] == "tables and prior" and cells["s_10000ft"][3] == "tables"
+    assert "T(ISA+20 K) / T(ISA)" in cells and "leave-one-table-out" in rep.summary_line(rec)

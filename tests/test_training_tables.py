@@ -148,8 +148,12 @@ def test_a_second_climb_schedule_and_descent_mass_recover_the_known_model(case, 
     assert [(r.phase, r.size, r.idle) for r in p.rows[2:]] == [
         ("climb", other["altitude_ft"].size, False), ("descent", 28, True)]
     assert np.unique(other["weight_kg"]).size == 3
-    assert p.data_rms_ft_min(THETA) < 1e-8
-    np.testing.assert_allclose(idf.fit(p).theta, THETA, rtol=1e-6)
+    # two climb schedules: a Mach slope per knot joins the thrust correction (issue 25);
+    # the known model has the reference engine's Mach shape (every slope 0)
+    assert p.mach_knots and p.names[4:8] == [f"m_{k:.0f}ft" for k in KNOTS]
+    theta = np.r_[S_TRUE, np.zeros(4), THETA[4:]]
+    assert p.data_rms_ft_min(theta) < 1e-8
+    np.testing.assert_allclose(idf.fit(p).theta, theta, rtol=1e-6, atol=1e-7)
 
 
 def test_the_case_key_feeds_the_problem(case, reference, tmp_path):

@@ -7,7 +7,8 @@ fits instead the parts a real aircraft has, each with a physical form:
 - maximum climb thrust = the scaled reference engine (Eq. 4) x a bounded
   correction ``s(h, M)``, piecewise linear in altitude over a few knots (free to
   step at the engines' rating breaks, where a rating's segments change), with an
-  optional slope in Mach;
+  optional slope in Mach, or a Mach slope per knot when climbs at two schedules
+  determine it;
 - a parabolic polar ``C_D = C_D0(M) + k(M) C_L^2 + C_D,wave(M, C_L)`` with
   ``C_D0`` and ``k`` linear in Mach between the data's Mach limits (each
   stored by its two end values, so ``C_D0 >= 0`` and ``k >= 0`` are box
@@ -121,11 +122,16 @@ def band_knots(lo_ft: float, hi_ft: float, n_knots: int, breaks_ft=()) -> tuple[
 
 
 def thrust_correction(altitude_ft, mach, knot_values, knots_ft, mach_slope=0.0,
-                      mach_ref=0.0):
-    """``s(h, M) = sum_j s_j phi_j(h) + s_M (M - M_ref)``: the factor on the scaled
-    reference engine's maximum climb thrust."""
-    base = hat_basis(altitude_ft, knots_ft) @ np.asarray(knot_values, dtype=float)
-    return base + mach_slope * (np.asarray(mach, dtype=float) - mach_ref)
+                      mach_ref=0.0, mach_values=()):
+    """``s(h, M) = sum_j phi_j(h) (s_j + m_j (M - M_ref)) + s_M (M - M_ref)``: the factor
+    on the scaled reference engine's maximum climb thrust; ``mach_values`` m_j (a Mach
+    slope per knot, so the Mach dependence may change with altitude) or none."""
+    phi = hat_basis(altitude_ft, knots_ft)
+    dm = np.asarray(mach, dtype=float) - mach_ref
+    out = phi @ np.asarray(knot_values, dtype=float) + mach_slope * dm
+    if len(mach_values):
+        out = out + (phi @ np.asarray(mach_values, dtype=float)) * dm
+    return out
 
 
 @dataclass(frozen=True)
@@ -187,6 +193,7 @@ class CorrectedThrust:
     knot_values: tuple[float, ...]
     mach_slope: float = 0.0
     mach_ref: float = 0.0
+    mach_values: tuple[float, ...] = ()  # m_j of thrust_correction (none: no Mach shape)
 
     @property
     def breaks_ft(self):
@@ -194,7 +201,7 @@ class CorrectedThrust:
 
     def correction(self, mach, altitude_ft):
         return thrust_correction(altitude_ft, mach, self.knot_values, self.knots_ft,
-                                 self.mach_slope, self.mach_ref)
+                                 self.mach_slope, self.mach_ref, self.mach_values)
 
     def thrust_n(self, mach, altitude_m, throttle=1.0, allow_extrapolation=False):
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)

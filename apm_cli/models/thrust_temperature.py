@@ -26,6 +26,10 @@ import numpy as np
 DEFAULT_CORNER_K = 10.0  # C_Tc4: ISA deviation [K] up to which the rating is flat
 DEFAULT_LAPSE_PER_K = 0.006  # C_Tc5: fraction of the ISA thrust lost per K above it
 MAX_REDUCTION = 0.4  # BADA 3's bound on C_Tc5 * dT_eff
+# The law's prior spread where a warm-day table lets the identification fit it (corner K,
+# lapse 1/K): about the spread of BADA 3's jet coefficients around the defaults. One warm
+# temperature determines one thrust ratio, T(dT)/T(ISA); the prior splits it into the two.
+PRIOR_SIGMA = (5.0, 0.003)
 
 
 def thrust_temperature_factor(isa_deviation_k, corner_k=DEFAULT_CORNER_K,

@@ -50,6 +50,8 @@ def table_cells(ident: dict) -> list[list[str]]:
     for t in ident.get("tables", []):
         s = t.get("schedule") or {}
         sched = (f"{s['low_cas_kt']:g} / {s['cas_kt']:g} kt / M{s['mach']:g}" if s else "")
+        if t.get("isa_deviation_k"):
+            sched += f", ISA{t['isa_deviation_k']:+g} K"
         lo, hi = t["mass_kg"]
         out.append([t.get("key", ""), Path(t["path"]).name, t["phase"], sched, str(t["rows"]),
                     f"{lo:,.0f} .. {hi:,.0f}", f"{t['rms_ft_min']:.2f}"])
@@ -88,6 +90,27 @@ def effect_cells(ident: dict) -> list[list[str]]:
     return out
 
 
+PARAM_HEADER = ("Parameter", "Value", "Standard error", "Determined by", "Tables' share")
+PARAM_NOTE = ("Every fitted parameter with its standard error (Gauss-Newton, the RMS rate "
+              "misfit as the noise) and what determined it: the tables' share of its "
+              "precision, 1 - (se / prior sigma)^2, from 0.75 the tables, under 0.25 the "
+              "prior (the idle prior; the Mach slopes' shrinkage; the temperature law's "
+              "prior, the case's engines.temperature).")
+
+
+def param_cells(ident: dict) -> list[list[str]]:
+    law = ident.get("temperature_law") or {}
+    out = []
+    for p in [*ident.get("parameters", []), *law.get("parameters", [])]:
+        se, share = p.get("se"), p.get("tables_share")
+        out.append([p["name"], f"{p['value']:.6g}", "-" if se is None else f"{se:.3g}",
+                    p["determined_by"], "-" if share is None else f"{share:.2f}"])
+    for r in law.get("thrust_ratio", []):
+        out.append([f"T(ISA{r['isa_deviation_k']:+g} K) / T(ISA)", f"{r['value']:.5f}",
+                    f"{r['se']:.3g}", "tables", "-"])
+    return out
+
+
 def summary_line(ident: dict) -> str:
     idle = " .. ".join(f"{v:.4f}" for v in ident.get("idle_values", []))
     rms = ", ".join(f"{k} {v:.2f} ft/min" for k, v in ident.get("rms_ft_min", {}).items())
@@ -97,6 +120,13 @@ def summary_line(ident: dict) -> str:
     if prior:
         text += (f" Idle prior {prior['fraction']:g} +- {prior['sigma']:g} "
                  f"(rate sigma {prior['rate_sigma_ft_min']:.2f} ft/min).")
+    sm = ident.get("mach_smoothing")
+    if sm:
+        cv = min(c["cv_rms_ft_min"] for c in sm["cross_validation"])
+        text += (f" Two climb schedules: a Mach slope per thrust knot, shrunk to the reference "
+                 f"engine's Mach shape with lambda {sm['lambda']:g}, chosen by "
+                 f"leave-one-table-out cross-validation ({sm['folds']} folds, "
+                 f"{cv:.2f} ft/min RMS on the left-out rows).")
     return text
 
 
@@ -115,6 +145,9 @@ def markdown(ident: dict) -> str:
     if effects:
         lines += ["Effect of each extra table:", "", EFFECT_NOTE, "",
                   markdown_table(list(EFFECT_HEADER), effects), ""]
+    if param_cells(ident):
+        lines += ["Parameters:", "", PARAM_NOTE, "",
+                  markdown_table(list(PARAM_HEADER), param_cells(ident)), ""]
     return "\n".join(lines)
 
 
@@ -132,6 +165,9 @@ def html(ident: dict) -> str:
     if effects:
         parts += ["<h3>Effect of each extra table</h3>", f"<p>{_text(EFFECT_NOTE)}</p>",
                   _table(list(EFFECT_HEADER), effects)]
+    if param_cells(ident):
+        parts += ["<h3>Parameters</h3>", f"<p>{_text(PARAM_NOTE)}</p>",
+                  _table(list(PARAM_HEADER), param_cells(ident))]
     return "\n".join(parts)
 
 
