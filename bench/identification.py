@@ -45,7 +45,8 @@ TARGETS = {"climb": {"mape_pct": 0.5, "point_pct": 1.5, "distance_pct": 1.5},
 
 
 def fit_truth(case, truth, reference, settings, extra=None):
-    fit = idf.fit(idf.case_problem(case, reference, settings, extra=extra))
+    # with what the other climb tables determine (Mach shape, temperature law: issue 25)
+    fit = idf.fit_case(case, reference, settings, idf.case_tables(case, extra=extra))
     p = fit.problem
     rows = tr.truth_rows(case, truth, "joint", p.thrust(fit.theta, reference),
                          p.polar(fit.theta), p.idle_schedule(fit.theta))

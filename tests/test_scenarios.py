@@ -203,16 +203,17 @@ def test_offtable_scenario_records_its_extrapolations(tmp_path_factory, tmp_path
     f = write_scenarios(tmp_path / "s.yaml", [
         {"name": "hot-heavy", "phase": "climb", "isa_deviation_k": 15,
          "schedule": {"low_cas_kt": 250, "transition_altitude_ft": 10000, "cas_kt": 300,
-                      "mach": 0.78},
-         "start": {"weights_kg": [66000]}, "levels_ft": [10000, 20000, 30000, 36000]}])
+                      "mach": 0.80},
+         "start": {"weights_kg": [64000]}, "levels_ft": [10000, 20000, 30000, 36000]}])
     s = sc.run(b.case, b.out, f, "climb", write=False)
     got = {(x["model"], x["quantity"]): x for x in s["scenarios"][0]["extrapolations"]}
     # the start mass, and below it the fuel model's burn to 36,000 ft (improved.fuel_model;
-    # 2,640 kg in the 44 min the hot, heavy climb takes)
+    # 2,480 kg on the bundled build; at 66,000 kg, or M0.81, it stops below 36,000 ft)
     lo, hi = got[("climb table", "mass")]["used"]
-    assert hi == 66000.0 and 66000.0 - 3000.0 < lo < 66000.0 - 2000.0
-    assert got[("polar", "Mach")]["used"][1] == pytest.approx(0.78)
-    assert got[("polar", "Mach")]["fitted"][1] == pytest.approx(0.74)
+    assert hi == 64000.0 and 64000.0 - 3000.0 < lo < 64000.0 - 2000.0
+    # faster than every training table (the case's climbs reach M0.79: issue 25)
+    assert got[("polar", "Mach")]["used"][1] == pytest.approx(0.80)
+    assert got[("polar", "Mach")]["fitted"][1] == pytest.approx(0.79)
     assert got[("thrust", "ISA deviation")]["used"] == [15.0, 15.0]
     assert len(s["warnings"]) == len(got)
     with pytest.raises(InputError, match="--strict: .*extrapolation"):
