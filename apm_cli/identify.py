@@ -797,36 +797,41 @@ def choose_mach_smoothing(p: Problem, idle) -> tuple[float, list[dict]]:
     return best["lambda"], curve
 
 
-def _temperature_fit(build, settings: Settings, start=None):
+def _cold(p: Problem) -> Problem:
+    """The problem on its tables at or below ISA only."""
+    q = replace(p, rows=[r for r in p.rows if r.isa_deviation_k <= 0])
+    q.__post_init__()
+    return q
+
+
+def _temperature_fit(build, settings: Settings):
     """The rating's temperature law (corner, lapse) fitted with every other parameter:
     the profile of the rate misfit over the law plus its Gaussian prior (the case's
-    engines.temperature, spread Settings.temperature_sigma), by least squares from
-    ``start`` (default the prior)."""
+    engines.temperature, spread Settings.temperature_sigma), by least squares."""
     x0, sig = np.array(settings.temperature), np.array(settings.temperature_sigma)
     p0 = build(settings)
     # the prior's weight: the model-error level, the misfit of the fit on the tables the
     # law does not touch (at or below ISA), at least 1 ft/min (a manual's rate precision)
-    cold = replace(p0, rows=[r for r in p0.rows if r.isa_deviation_k <= 0])
-    cold.__post_init__()
-    rate_sigma = max(1.0, (lambda f: f.problem.data_rms_ft_min(f.theta))(fit(cold)))
+    rate_sigma = max(1.0, (lambda f: f.problem.data_rms_ft_min(f.theta))(fit(_cold(p0))))
     cache = {}
 
-    def inner(x):
-        key = tuple(np.round(x, 12))
+    def inner(x, grid=7):  # a coarser idle profile while searching (refined after it)
+        key = (*np.round(x, 12), grid)
         if key not in cache:
-            cache[key] = fit(build(replace(settings, temperature=(float(x[0]), float(x[1])))))
+            cache[key] = fit(build(replace(settings, temperature=(float(x[0]), float(x[1])),
+                                           idle_grid=grid)))
         return cache[key]
 
     def fun(x):
         f = inner(x)
         return np.r_[f.problem.residual(f.theta)[:f.problem.n_data()], rate_sigma * (x - x0) / sig]
 
-    res = least_squares(fun, x0 if start is None else np.asarray(start), bounds=([-30.0, 0.0], [40.0, 0.05]), x_scale=sig,
-                        diff_step=1e-4, max_nfev=60)
+    res = least_squares(fun, x0, bounds=([-30.0, 0.0], [40.0, 0.05]), x_scale=sig,
+                        diff_step=1e-4, xtol=1e-6, ftol=1e-8, max_nfev=40)
     J = res.jac
     cov = np.linalg.pinv(J.T @ J) * rate_sigma ** 2
     se = np.sqrt(np.diag(cov))
-    best = inner(res.x)
+    best = inner(res.x, settings.idle_grid)
     dts = sorted({r.isa_deviation_k for r in best.problem.rows if r.isa_deviation_k})
     g = [float(tt.thrust_temperature_factor(d, *res.x)) for d in dts]
     grad = [np.array([tt.thrust_temperature_factor(d, res.x[0] + e[0], res.x[1] + e[1]) - gi
@@ -891,18 +896,18 @@ def fit_case(case, reference, settings: Settings, sources: list[TableSource]) ->
     p = build(settings)
     study: dict = {}
     warm = any(r.isa_deviation_k > 0 for r in p.rows)
-    start = None
     if p.mach_knots and settings.mach_smoothing is None:
-        # cross-validated at the fitted law (a wrong law's misfit would swamp it)
-        first = (_temperature_fit(build, replace(settings, mach_smoothing=0.0))[0] if warm
-                 else fit(p))  # (its problem has the idle prior's rate sigma)
-        lam, curve = choose_mach_smoothing(first.problem, first.idle_values)
+        # cross-validated on the tables at or below ISA, which the temperature law does not
+        # touch (a wrong law's misfit would swamp it)
+        cold = _cold(p)
+        first = fit(cold) if cold.mach_knots else None  # (with the idle prior's rate sigma)
+        lam, curve = (choose_mach_smoothing(first.problem, first.idle_values) if first
+                      else (0.0, []))
         settings = replace(settings, mach_smoothing=lam)
-        start = first.problem.settings.temperature
         study["mach_smoothing"] = {"lambda": lam, "cross_validation": curve,
-                                   "folds": len(_folds(p))}
+                                   "folds": len(_folds(cold))}
     if warm:
-        best, study["temperature"] = _temperature_fit(build, settings, start)
+        best, study["temperature"] = _temperature_fit(build, settings)
     else:
         best = fit(build(settings))
     best.study = study

@@ -9,7 +9,6 @@ lineage (:func:`apm_cli.lineage.stage`); it reads earlier stages' artefacts thro
 from __future__ import annotations
 
 import dataclasses
-
 import functools
 import hashlib
 import time

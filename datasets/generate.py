@@ -990,8 +990,7 @@ def _offtable_jobs(sp: Spec) -> list[tuple[str, str, Spec]]:
 
 def write_offtable_scenarios(sp: Spec, out: Path) -> Path:
     """``out/<case>/offtable/scenarios.yaml``: one scenario per held-out table, plus
-    ISA +-15 K climbs without a reference."""
-    off = OFFTABLE[sp.folder]
+    ISA +-15 K climbs with theirs (generate_offtable_isa)."""
     base = out / sp.folder / "offtable"
     levels_c = {"from": float(sp.climb_levels_ft[0]), "to": float(sp.climb_levels_ft[-1]),
                 "step": 1000.0}
