@@ -804,10 +804,11 @@ def _cold(p: Problem) -> Problem:
     return q
 
 
-def _temperature_fit(build, settings: Settings):
+def _temperature_fit(build, settings: Settings, start=None):
     """The rating's temperature law (corner, lapse) fitted with every other parameter:
     the profile of the rate misfit over the law plus its Gaussian prior (the case's
-    engines.temperature, spread Settings.temperature_sigma), by least squares."""
+    engines.temperature, spread Settings.temperature_sigma), by least squares from
+    ``start`` (default the prior)."""
     x0, sig = np.array(settings.temperature), np.array(settings.temperature_sigma)
     p0 = build(settings)
     # the prior's weight: the model-error level, the misfit of the fit on the tables the
@@ -826,7 +827,8 @@ def _temperature_fit(build, settings: Settings):
         f = inner(x)
         return np.r_[f.problem.residual(f.theta)[:f.problem.n_data()], rate_sigma * (x - x0) / sig]
 
-    res = least_squares(fun, x0, bounds=([-30.0, 0.0], [40.0, 0.05]), x_scale=sig,
+    res = least_squares(fun, x0 if start is None else np.asarray(start), x_scale=sig,
+                        bounds=([-30.0, 0.0], [40.0, 0.05]),
                         diff_step=1e-4, xtol=1e-6, ftol=1e-8, max_nfev=40)
     J = res.jac
     cov = np.linalg.pinv(J.T @ J) * rate_sigma ** 2
@@ -896,18 +898,19 @@ def fit_case(case, reference, settings: Settings, sources: list[TableSource]) ->
     p = build(settings)
     study: dict = {}
     warm = any(r.isa_deviation_k > 0 for r in p.rows)
+    start = None
     if p.mach_knots and settings.mach_smoothing is None:
-        # cross-validated on the tables at or below ISA, which the temperature law does not
-        # touch (a wrong law's misfit would swamp it)
-        cold = _cold(p)
-        first = fit(cold) if cold.mach_knots else None  # (with the idle prior's rate sigma)
-        lam, curve = (choose_mach_smoothing(first.problem, first.idle_values) if first
-                      else (0.0, []))
+        # cross-validated at the law fitted with free slopes (a wrong law's misfit would
+        # swamp it; the warm tables are folds too: they hold the polar at other C_L)
+        first = (_temperature_fit(build, replace(settings, mach_smoothing=0.0))[0] if warm
+                 else fit(p))  # (its problem has the idle prior's rate sigma)
+        lam, curve = choose_mach_smoothing(first.problem, first.idle_values)
         settings = replace(settings, mach_smoothing=lam)
+        start = first.problem.settings.temperature
         study["mach_smoothing"] = {"lambda": lam, "cross_validation": curve,
-                                   "folds": len(_folds(cold))}
+                                   "folds": len(_folds(p))}
     if warm:
-        best, study["temperature"] = _temperature_fit(build, settings)
+        best, study["temperature"] = _temperature_fit(build, settings, start)
     else:
         best = fit(build(settings))
     best.study = study

@@ -171,7 +171,7 @@ def test_joint_identification_feeds_the_prediction(joint_build):
     assert [e["rows"] for e in ident["table_effects"]] == [325, 353, 353, 353, 379, 406, 544]
     law = {p["name"]: p for p in ident["temperature_law"]["parameters"]}
     assert set(law) == {"corner_k", "lapse_per_k"} and law["lapse_per_k"]["se"] > 0
-    assert ident["mach_smoothing"]["folds"] == 17  # ISA tables: 11 + 2 climb weights, 4 descents
+    assert ident["mach_smoothing"]["folds"] == 20  # 11 + 2 + 3 climb weights, 4 descents
     assert summary["predict-climb"]["polar"] == "physical"
     assert summary["predict-climb"]["failures"] == []
     assert summary["predict-descent"]["failures"] == []

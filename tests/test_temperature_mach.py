@@ -178,9 +178,8 @@ def test_a_second_schedule_determines_the_mach_shape(case, reference):
     fit = build(case, reference, SETTINGS, srcs)
     assert fit.problem.mach_knots
     sm = fit.study["mach_smoothing"]
-    # folds, on the tables at or below ISA: the primary climb's 11 weights, 2 descents,
-    # the 2 fast climbs
-    assert sm["lambda"] <= 1e-4 and sm["folds"] == 11 + 2 + 2
+    # folds: the primary climb's 11 weights, 2 descents, 3 + 3 warm and 2 fast climbs
+    assert sm["lambda"] <= 1e-4 and sm["folds"] == 11 + 2 + 3 + 3 + 2
     np.testing.assert_allclose(fit.problem.mach_values(fit.theta), M_TRUE, atol=2e-3)
     np.testing.assert_allclose(fit.theta[:4], S_TRUE, atol=1e-3)
     one = build(case, reference, SETTINGS, tables(case, reference, (20.0,), fast=False))
