@@ -148,8 +148,12 @@ def test_a_second_climb_schedule_and_descent_mass_recover_the_known_model(case, 
     assert [(r.phase, r.size, r.idle) for r in p.rows[2:]] == [
         ("climb", other["altitude_ft"].size, False), ("descent", 28, True)]
     assert np.unique(other["weight_kg"]).size == 3
-    assert p.data_rms_ft_min(THETA) < 1e-8
-    np.testing.assert_allclose(idf.fit(p).theta, THETA, rtol=1e-6)
+    # two climb schedules: a Mach slope per knot joins the thrust correction (issue 25);
+    # the known model has the reference engine's Mach shape (every slope 0)
+    assert p.mach_knots and p.names[4:8] == [f"m_{k:.0f}ft" for k in KNOTS]
+    theta = np.r_[S_TRUE, np.zeros(4), THETA[4:]]
+    assert p.data_rms_ft_min(theta) < 1e-8
+    np.testing.assert_allclose(idf.fit(p).theta, theta, rtol=1e-6, atol=1e-7)
 
 
 def test_the_case_key_feeds_the_problem(case, reference, tmp_path):
@@ -239,7 +243,12 @@ BAD = [
     ("missing-table-key", [{"phase": "descent"}],
      ["data.training[0].table: missing required key"]),
     ("unknown-key", [entry("heavy.parquet", weight_kg=56000)],
-     ["data.training[0].weight_kg: unknown key; allowed here: phase, schedule, table"]),
+     ["data.training[0].weight_kg: unknown key; allowed here: isa_deviation_k, phase, "
+      "schedule, table"]),
+    ("isa-deviation-out-of-range", [entry("heavy.parquet", isa_deviation_k=80)],
+     ["data.training[0].isa_deviation_k: must be between -40.0 and 40.0, got 80"]),
+    ("isa-deviation-not-a-number", [entry("heavy.parquet", isa_deviation_k="warm")],
+     ["data.training[0].isa_deviation_k: must be float, got 'warm'"]),
     ("file-not-found", [entry("heavy.parquet"), entry("nope.parquet")],
      ["data.training[1].table: file not found", "nope.parquet"]),
     ("schedule-bad-mach", [entry("fast.parquet", schedule={**FAST_YAML, "mach": 2.0})],
