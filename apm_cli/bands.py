@@ -103,7 +103,8 @@ def member_record(p: identify.Problem, theta, label: str, temp,
     return {"label": label,
             "thrust_correction": {"knots_ft": list(p.knots_ft),
                                   "values": [float(x) for x in theta[:nk]],
-                                  "mach_slope": float(theta[nk]) if p.settings.mach_term else 0.0,
+                                  "mach_slope": p.mach_slope(theta),
+                                  "mach_values": list(p.mach_values(theta)),
                                   "mach_ref": p.mach_ref},
             "polar": {"cd0": list(pol.cd0), "k": list(pol.k), "c_wave": pol.c_wave},
             "idle_altitude_ft": list(p.idle_knots_ft or p.idle_range_ft),
@@ -115,7 +116,8 @@ def member_record(p: identify.Problem, theta, label: str, temp,
 def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     """bands.json's content: the ensemble's members (the identified fit first)."""
     rng = np.random.default_rng(SEED)
-    corner, lapse = case.engines.temperature_corner_k, case.engines.temperature_lapse_per_k
+    # the law the identification flew: fitted when a table lies above ISA, else the case's
+    corner, lapse = problem.settings.temperature
     warm = any(abs(getattr(t, "isa_deviation_k", 0.0) or 0.0) > 0 for t in case.data.training)
     # A training climb on another schedule sees the Mach shape: no free draw of it then.
     mach_seen = any(t.phase == "climb" and t.schedule is not None
@@ -179,8 +181,12 @@ class EnsembleThrust:
         dm = mach - self.schedule.mach_number(altitude_m)
         c = [m["thrust_correction"] for m in self.members]
         corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
-        corr += np.array([x["mach_slope"] for x in c])[:, None] * (
-            mach - np.array([x["mach_ref"] for x in c])[:, None])
+        dm_ref = mach - np.array([x["mach_ref"] for x in c])[:, None]
+        corr += np.array([x["mach_slope"] for x in c])[:, None] * dm_ref
+        if any(x.get("mach_values") for x in c):  # a Mach slope per knot (two schedules)
+            corr += _knot_values(h_ft, [x["knots_ft"] for x in c],
+                                 [x.get("mach_values") or [0.0] * len(x["values"])
+                                  for x in c]) * dm_ref
         corr *= 1.0 + np.array([m["mach_shape_per_mach"] for m in self.members])[:, None] * dm
         return t * np.repeat(corr, self.repeat, axis=0)
 

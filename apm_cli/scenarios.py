@@ -49,7 +49,7 @@ import numpy as np
 
 from . import artefacts as art
 from . import atmosphere as isa
-from . import bands, limits, lineage, plausibility, predict, store
+from . import bands, identify, limits, lineage, plausibility, predict, store
 from . import isa_deviation as dev
 from .config import load_yaml
 from .errors import ConfigError, InputError
@@ -420,14 +420,17 @@ class ApmModels:
         ctab = art.read_table(case.data.climb, "climb")
         mass = ctab["weight_kg"] - (ctab["fuel_kg"] if case.uses("fuel_burn")
                                     and "fuel_kg" in ctab else 0.0)
+        corner_k, lapse_per_k = (case.engines.temperature_corner_k,
+                                 case.engines.temperature_lapse_per_k)
+        if case.uses("joint_identification"):  # the law it fitted (a warm table), or the prior
+            corner_k, lapse_per_k = identify.temperature_law(store.load_identification(out))
         return cls(
             thrust=store.load_thrust(case, out), polar=store.load_polar(case, out, form),
             wing_area_m2=case.aircraft.wing_area_m2, step_ft=case.step_ft,
             uses_fuel_burn=case.uses("fuel_burn"),
             climb_weights_kg=(float(mass.min()), float(mass.max())), descent_weights_kg=desc_w,
             descent_altitudes_ft=desc_h, throttle=throttle,
-            corner_k=case.engines.temperature_corner_k,
-            lapse_per_k=case.engines.temperature_lapse_per_k,
+            corner_k=corner_k, lapse_per_k=lapse_per_k,
             fuel=_fuel_for(store.load_fuel(out), phase),
             fuel_mass=predict.fuel_mass_from_model(case))
 
