@@ -158,11 +158,14 @@ def test_a_training_climb_on_another_schedule_fixes_the_mach_shape(b):
                                         src[1].table, src[2:])
         return bands.build(case, problem, identify.fit(problem))["members"]
 
-    shapes = [m["mach_shape_per_mach"] for m in members(b.case)]
+    descents = tuple(t for t in b.case.data.training if t.phase == "descent")
+    only_descents = dataclasses.replace(b.case, data=dataclasses.replace(
+        b.case.data, training=descents))
+    shapes = [m["mach_shape_per_mach"] for m in members(only_descents)]
     assert 0 < max(map(abs, shapes)) <= bands.MACH_SHAPE_PER_MACH
     other = SpeedSchedule(250.0, 10000.0, 300.0, 0.78)
     assert other != b.case.climb_schedule
     extra = TrainingTable("climb", b.case.data.climb, other, "data.training[9]")
-    case = dataclasses.replace(b.case, data=dataclasses.replace(
-        b.case.data, training=(*b.case.data.training, extra)))
+    case = dataclasses.replace(only_descents, data=dataclasses.replace(
+        only_descents.data, training=(*descents, extra)))
     assert all(m["mach_shape_per_mach"] == 0.0 for m in members(case))

@@ -136,7 +136,11 @@ def test_a_training_entry_fits_like_its_descents_listed_one_by_one(tmp_path, cas
                                                  "data.training[1]"]
     a, b = idf.fit(p_multi), idf.fit(p_listed)
     np.testing.assert_array_equal(a.theta, b.theta)
-    as_case = idf.fit(idf.case_problem(case, reference, settings))
+    # the case file's descents, in its order (its climbs left out: issue 25's other
+    # schedule adds Mach parameters)
+    as_case = idf.fit(idf.case_problem(
+        _training(case, *((t.table, t.schedule) for t in case.data.training[:3])),
+        reference, settings))
     np.testing.assert_allclose(a.theta, as_case.theta, rtol=1e-8, atol=0)
 
 

@@ -219,9 +219,10 @@ def test_offtable_scenario_records_its_extrapolations(tmp_path_factory, tmp_path
     s = sc.run(b.case, b.out, f, "climb", write=False)
     got = {(x["model"], x["quantity"]): x for x in s["scenarios"][0]["extrapolations"]}
     # the start mass, and below it the fuel model's burn to 36,000 ft (improved.fuel_model;
-    # 2,480 kg on the bundled build; at 66,000 kg, or M0.81, it stops below 36,000 ft)
+    # 1,740 kg on the bundled build at the temperature law its warm table fitted; at
+    # 66,000 kg, or M0.81, it stops below 36,000 ft)
     lo, hi = got[("climb table", "mass")]["used"]
-    assert hi == 64000.0 and 64000.0 - 3000.0 < lo < 64000.0 - 2000.0
+    assert hi == 64000.0 and 64000.0 - 2200.0 < lo < 64000.0 - 1300.0
     # faster than every training table (the case's climbs reach M0.79: issue 25)
     assert got[("polar", "Mach")]["used"][1] == pytest.approx(0.80)
     assert got[("polar", "Mach")]["fitted"][1] == pytest.approx(0.79)
