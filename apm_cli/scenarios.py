@@ -422,8 +422,9 @@ class ApmModels:
                                     and "fuel_kg" in ctab else 0.0)
         corner_k, lapse_per_k = (case.engines.temperature_corner_k,
                                  case.engines.temperature_lapse_per_k)
-        if case.uses("joint_identification"):  # the law it fitted (a warm table), or the prior
-            corner_k, lapse_per_k = identify.temperature_law(store.load_identification(out))
+        ident = store.load_identification(out) if case.uses("joint_identification") else {}
+        if "temperature_law" in ident:  # the law it fitted (a warm table), or the prior
+            corner_k, lapse_per_k = identify.temperature_law(ident)
         return cls(
             thrust=store.load_thrust(case, out), polar=store.load_polar(case, out, form),
             wing_area_m2=case.aircraft.wing_area_m2, step_ft=case.step_ft,
