@@ -117,6 +117,11 @@ def test_the_apms_own_flight_validates_to_near_zero(out, tmp_path):
     table = pq.read_table(folder / "climb1.parquet").to_pydict()
     assert {"time_min", "time_pred_min", "fuel_kg", "fuel_pred_kg", "roc_ft_min",
             "roc_pred_ft_min"} <= set(table)
+    # the build's prediction band (bands.json) beside the prediction, around it
+    lo, mid, hi = (np.array(table[f"time_pred{k}_min"]) for k in ("_p05", "", "_p95"))
+    assert np.all(lo <= mid) and np.all(mid <= hi) and np.any(hi > lo)
+    lo, hi = np.array(table["fuel_pred_p05_kg"]), np.array(table["fuel_pred_p95_kg"])
+    assert np.all(lo <= np.array(table["fuel_pred_kg"]) + 1e-9) and np.any(hi > lo)
 
 
 def test_the_isa_deviation_of_the_file_is_flown(out, tmp_path):

@@ -66,6 +66,9 @@ def figure(folder: Path, s: dict) -> bytes | None:
         a, b, r = row
         a.plot(c["time_min"], h, "k-", lw=2.5, alpha=0.35, label="recorded")
         a.plot(c["time_pred_min"], h, "-", color="tab:blue", label="predicted")
+        if "time_pred_p05_min" in c:  # the 90 % band of the prediction
+            a.fill_betweenx(h, c["time_pred_p05_min"], c["time_pred_p95_min"],
+                            color="tab:blue", alpha=0.2, lw=0, label="90 % band")
         a.set(xlabel=f"time from {e['levels_ft'][0]:,.0f} ft [min]", ylabel="altitude [1000 ft]",
               title=f"{e['phase']}: altitude")
         if "fuel_kg" in c:
@@ -74,6 +77,9 @@ def figure(folder: Path, s: dict) -> bytes | None:
             b.plot(h, c["fuel_from_mass_kg"], "k:", label="recorded (mass)")
         if "fuel_pred_kg" in c:
             b.plot(h, c["fuel_pred_kg"], "-", color="tab:blue", label="predicted")
+            if "fuel_pred_p05_kg" in c:
+                b.fill_between(h, c["fuel_pred_p05_kg"], c["fuel_pred_p95_kg"],
+                               color="tab:blue", alpha=0.2, lw=0, label="90 % band")
         if "fuel_openap_kg" in c:
             b.plot(h, c["fuel_openap_kg"], "--", color="tab:green", label="openap")
         b.set(xlabel="altitude [1000 ft]", ylabel="fuel burnt [kg]", title="fuel")

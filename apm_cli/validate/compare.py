@@ -23,14 +23,16 @@ import numpy as np
 
 from .. import artefacts as art
 from .. import atmosphere as isa
+from .. import bands, limits, predict, scenarios
 from .. import isa_deviation as dev
-from .. import limits, predict, scenarios
 from ..errors import InputError
 from ..units import ft_to_m, m_s_to_kt
 from . import flight as fl
 from .peers import openap_fuel
 
 FOLDER = "validate"
+BAND_COLUMNS = ("time_pred_p05_min", "time_pred_p95_min", "fuel_pred_p05_kg",
+                "fuel_pred_p95_kg")
 
 
 class RecordedProfile(predict.SampledSpeed):
@@ -48,15 +50,18 @@ class RecordedProfile(predict.SampledSpeed):
 
 
 def predict_along(models, kind: str, levels_ft, mach, start_mass_kg: float,
-                  isa_deviation_k: float) -> dict:
+                  isa_deviation_k: float, band_record: dict | None = None) -> dict:
     """THE call into the trajectory engine (one phase; levels in flight order, the
-    recorded Mach there): columns in flight order, stops, extrapolations."""
+    recorded Mach there): columns in flight order, stops, extrapolations; with the
+    build's ensemble (``bands.json``), the 90 % band columns as a scenario has them."""
     order = np.argsort(levels_ft)
     profile = RecordedProfile(altitude_ft=tuple(np.asarray(levels_ft, float)[order]),
                               mach=tuple(np.asarray(mach, float)[order]))
     sc = scenarios.Scenario(kind, kind, profile, float(isa_deviation_k),
                             tuple(map(float, levels_ft)), (float(start_mass_kg),), None, Path())
     res = scenarios.predict_scenario(models, sc)
+    if band_record is not None:
+        bands.scenario_bands(models, sc, res, band_record, scenarios.leg(models, sc))
     cols, n = res["columns"], len(levels_ft)
     pad = {k: np.concatenate([v, np.full(n - v.size, np.nan)]) for k, v in cols.items()}
     return {"columns": pad, "stops": res["stops"], "extrapolations": res["extrapolations"]}
@@ -84,7 +89,8 @@ def _fitted_ranges(case) -> dict:
     return out
 
 
-def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg) -> tuple[dict, dict]:
+def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg,
+           band_record: dict | None = None) -> tuple[dict, dict]:
     """One phase: recorded and predicted columns at its levels, and its summary entry."""
     t_s = fl.crossing_times_s(flight, ph)
     up = ph.kind == "climb"
@@ -97,7 +103,7 @@ def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg) -> tuple[dict
     if abs(dT) > dev.MAX_DEVIATION_K:
         raise InputError(f"{flight.path}: {ph.name}: mean ISA deviation {dT:+.1f} K from "
                          f"{flight.atmosphere}; beyond +-{dev.MAX_DEVIATION_K:g} K: a wrong unit?")
-    pred = predict_along(models, ph.kind, ph.levels_ft, mach_rec, m0, dT)
+    pred = predict_along(models, ph.kind, ph.levels_ft, mach_rec, m0, dT, band_record)
     p = pred["columns"]
     rate = (1.0 if up else -1.0) * fl.at_times(flight, flight.rate_ft_min(), t_s)
     rname = "roc" if up else "rod"
@@ -124,6 +130,9 @@ def _phase(flight: fl.Flight, ph: fl.Phase, models, start_mass_kg) -> tuple[dict
     cols["mach"] = mach_rec
     cols["cas_kt"] = m_s_to_kt(isa.mach_to_cas(mach_rec, ft_to_m(ph.levels_ft)))
     cols["tas_pred_kt"] = p["tas_kt"]
+    for name in BAND_COLUMNS:  # the prediction band, where the build has one
+        if name in p:
+            cols[name] = p[name]
     cols["initial_condition"] = first.astype(float)
     peer = openap_fuel(flight, sel, t_s, mass, dT)
     if isinstance(peer, np.ndarray):
@@ -200,7 +209,8 @@ def run(case, out: Path, flight_path: Path, start_mass_kg: float | None = None,
                 skipped.append(f"{ph.name}: no descent APM in {out} (run apm predict-descent)")
                 continue
             models[ph.kind] = scenarios.ApmModels.from_build(case, out, ph.kind)
-        results.append(_phase(flight, ph, models[ph.kind], start_mass_kg))
+        band = bands.load(out) if bands.applies(case, models[ph.kind]) else None
+        results.append(_phase(flight, ph, models[ph.kind], start_mass_kg, band))
     climbs = [e for _, e in results if e["kind"] == "climb"]
     if not climbs:
         raise InputError(f"{flight.path}: no climb inside the APM's fitted altitude range "
