@@ -57,13 +57,13 @@ def filled_case(folder: Path, name: str = "my-b737", profile: str | None = None,
     doc["identification"] = ref["identification"]
     if profile is not None:
         doc["ga"]["profile"] = profile
-    if training:  # the manual's other descents under data.training, as the template says
+    if training:  # the manual's other tables under data.training, as the template says
         doc["identification"] = ref["identification"]
         doc["data"]["training"] = []
         for entry in ref["data"]["training"]:
             name = Path(entry["table"]).with_suffix(".csv").name
             write_csv(CONFIG.parent / entry["table"], folder / name,
-                      scaffold.template_columns("descent"))
+                      scaffold.template_columns(entry["phase"]))
             doc["data"]["training"].append({**entry, "table": name})
     case_path.write_text(yaml.safe_dump(doc, sort_keys=False))
     for kind, filename in scaffold.TABLE_FILES.items():
