@@ -116,7 +116,7 @@ def test_dask_results_bit_identical_to_local(cluster):
 def test_lost_worker_mid_fit_same_result(cluster):
     c, client = cluster
     X, y = thrust_like(200)
-    s = GASettings(variant="paper", population=4000, generations=1000, runs=3, seed=5, workers=1)
+    s = GASettings(variant="paper", population=4000, generations=3000, runs=3, seed=5, workers=1)
     reference = fit_linear(X, y, -1.0, 1.0, s)
     before = set(client.scheduler_info()["workers"])
     box = {}
@@ -141,7 +141,7 @@ def test_lost_worker_mid_fit_same_result(cluster):
         victim = next((w for w, keys in busy().items() if keys), None)
         time.sleep(0.05)
     assert victim is not None, "no GA task started within 30 s"
-    time.sleep(0.3)  # well inside a run of ~1 s
+    time.sleep(0.3)  # well inside a run of ~1-3 s (1,000 generations raced it with numba)
     assert busy().get(victim), "the run finished before the kill; make the runs longer"
     with contextlib.suppress(Exception):  # the worker dies before it can answer
         client.run(os._exit, 1, workers=[victim])
