@@ -9,13 +9,11 @@ import dataclasses
 import numpy as np
 import pytest
 from test_training_tables import (
-    C_WAVE,
-    CD0,
     KNOTS,
     S_TRUE,
     SETTINGS,
     THETA,
-    K,
+    steady_rate_m_s,
     synthetic_climb,
     synthetic_descent,
 )
@@ -48,15 +46,9 @@ def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None, mach_valu
     tas = mach * dev.speed_of_sound_m_s(h_m, dt)
     x = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(schedule, h_m, dt, mach), h_m, dt)
     q = isa.dynamic_pressure_pa(mach, h_m)
-    a = case.aircraft
     thrust = (phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, mach_ref, mach_values)
               * thrust_model.thrust_n(mach, h_m, 1.0) * thrust_temperature_factor(dt, *law))
-    rate = np.zeros_like(h_ft)
-    for _ in range(100):
-        cl = mass * isa.G0 * np.cos(np.arcsin(rate / tas)) / (q * a.wing_area_m2)
-        cd = phys.parabolic_polar_cd(cl, mach, CD0, CD0, K, K, C_WAVE, (0.0, 1.0),
-                                     np.radians(a.sweep_deg), a.thickness_to_chord)
-        rate = (thrust - q * a.wing_area_m2 * cd) * tas / (mass * isa.G0 * x)
+    rate = steady_rate_m_s(case, thrust, mass, tas, mach, q, x)
     t["roc_ft_min"] = m_s_to_ft_min(rate * dev.temperature_ratio(h_m, dt))
     t["tas_kt"] = m_s_to_kt(tas)
     return t

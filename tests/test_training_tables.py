@@ -51,16 +51,22 @@ def model_rate_m_s(case, thrust_model, schedule, h_ft, mass_kg, throttle):
     mach = tas / isa.speed_of_sound_m_s(h_m)
     q = isa.dynamic_pressure_pa(mach, h_m)
     x = isa.energy_share_factor(tas, schedule.dtas_dh(h_m))
-    a = case.aircraft
     thrust = (throttle * phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS)
               * thrust_model.thrust_n(mach, h_m, 1.0))
-    rate = np.zeros_like(h_ft)
+    return steady_rate_m_s(case, thrust, mass_kg, tas, mach, q, x), tas
+
+
+def steady_rate_m_s(case, thrust_n, mass_kg, tas, mach, q, x):
+    """The known model's steady rate [m/s]: the fixed point of the energy equation with
+    the known polar (written out here, independent of apm_cli/physics.py)."""
+    a = case.aircraft
+    rate = np.zeros_like(tas)
     for _ in range(100):
         cl = mass_kg * isa.G0 * np.cos(np.arcsin(rate / tas)) / (q * a.wing_area_m2)
         cd = phys.parabolic_polar_cd(cl, mach, CD0, CD0, K, K, C_WAVE, (0.0, 1.0),
                                      np.radians(a.sweep_deg), a.thickness_to_chord)
-        rate = (thrust - q * a.wing_area_m2 * cd) * tas / (mass_kg * isa.G0 * x)
-    return rate, tas
+        rate = (thrust_n - q * a.wing_area_m2 * cd) * tas / (mass_kg * isa.G0 * x)
+    return rate
 
 
 def synthetic_descent(case, thrust_model, schedule, top_mass_kg) -> dict:
