@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import lineage, summary
+from . import lineage, plausibility, summary
 from .artefacts import method_out
 from .config import Case
 from .errors import ApmError
@@ -133,7 +133,9 @@ def run_case(case: Case, out: Path, settings, methods: tuple[str, ...] = RUN_MET
         if on_stage is not None:
             on_stage(row)
 
-    summary.check_inputs(case, methods)  # every table, before the first stage runs
+    for method in methods:  # every input table checked before the first stage spends time
+        plausibility.check_tables(dataclasses.replace(case, method=method),
+                                  ("thrust", "climb", "descent", "training"))
     for method in methods:
         m_case = dataclasses.replace(case, method=method)
         m_out = method_out(out, method)

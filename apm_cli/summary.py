@@ -19,18 +19,6 @@ from .errors import InputError
 FAILED = "failed.json"
 
 
-def check_inputs(case, methods: tuple[str, ...]) -> None:
-    """Every input table of every method read and checked against the case: a bad one
-    stops the run before any stage has spent time (one line, exit 2)."""
-    import dataclasses
-
-    from .plausibility import check_tables
-
-    for method in methods:
-        check_tables(dataclasses.replace(case, method=method),
-                     ("thrust", "climb", "descent", "training"))
-
-
 def record_failure(out: Path, stage: str, reason: str) -> None:
     """``<out>/failed.json``: the stage of this method's pipeline that stopped, and why."""
     art.write_json(Path(out) / FAILED, {"stage": stage, "reason": reason})
