@@ -49,7 +49,7 @@ import numpy as np
 
 from . import artefacts as art
 from . import atmosphere as isa
-from . import bands, identify, limits, lineage, plausibility, predict, store
+from . import bands, limits, lineage, plausibility, predict, store
 from . import isa_deviation as dev
 from .config import load_yaml
 from .errors import ConfigError, InputError
@@ -420,11 +420,7 @@ class ApmModels:
         ctab = art.read_table(case.data.climb, "climb")
         mass = ctab["weight_kg"] - (ctab["fuel_kg"] if case.uses("fuel_burn")
                                     and "fuel_kg" in ctab else 0.0)
-        corner_k, lapse_per_k = (case.engines.temperature_corner_k,
-                                 case.engines.temperature_lapse_per_k)
-        ident = store.load_identification(out) if case.uses("joint_identification") else {}
-        if "temperature_law" in ident:  # the law it fitted (a warm table), or the prior
-            corner_k, lapse_per_k = identify.temperature_law(ident)
+        corner_k, lapse_per_k = store.load_temperature_law(case, out)
         return cls(
             thrust=store.load_thrust(case, out), polar=store.load_polar(case, out, form),
             wing_area_m2=case.aircraft.wing_area_m2, step_ft=case.step_ft,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import artefacts as art
-from . import lineage
+from . import identify, lineage
 from .config import Case
 from .errors import InputError
 from .models import altitude as alt
@@ -108,6 +108,18 @@ def _numbers(value, key: str) -> None:
     if not (isinstance(value, list) and value and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
         raise ValueError(f"{key}: must be a list of numbers")
+
+
+def load_temperature_law(case: Case, out: Path) -> tuple[float, float]:
+    """(corner K, lapse 1/K) of the climb rating that predictions at an ISA deviation fly:
+    the law the identification fitted (a warm training table) or its prior, else the
+    case's ``engines.temperature``."""
+    if case.uses("joint_identification"):
+        rec = load_identification(out)
+        if "temperature_law" in rec:
+            with _model_from(out / "identification.json", "derive-drag"):
+                return identify.temperature_law(rec)
+    return case.engines.temperature_corner_k, case.engines.temperature_lapse_per_k
 
 
 def load_idle_throttle(out: Path):
