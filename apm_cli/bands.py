@@ -485,11 +485,12 @@ def table_bands(case, model, table, record: dict, result: dict, throttle=None) -
     return finish(cols, dq, ens)
 
 
-def scenario_bands(models, sc, res: dict, record: dict, lg: predict.Leg) -> dict:
+def scenario_bands(models, sc, res: dict, record: dict) -> dict:
     """Band columns of one scenario's prediction (scenarios._scenario_columns' result,
-    changed in place) and their statistics (the reference inside: start level excluded);
-    ``lg`` is the leg the point prediction flew (``scenarios.leg``)."""
-    fl = res["flight"]  # the point prediction's masses, at the levels
+    changed in place) and their statistics (the reference inside: start level excluded),
+    along the leg the point prediction flew."""
+    fl = res["flight"]  # the point prediction's leg, and its masses at the levels
+    lg = fl.leg
     m_lv = np.stack([np.interp(lg.levels_ft, fl.nodes, m) for m in fl.state.mass_kg])
     ens = ensemble(record, models.thrust, models.polar, models.wing_area_m2, m_lv.shape[0])
     t, f, d = spread(ens, lg, m_lv, models.fuel, sc.isa_deviation_k)

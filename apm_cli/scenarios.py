@@ -637,7 +637,7 @@ def run(case, out: Path, scenario_file: Path, phase: str, strict: bool = False,
     band_record = bands.load(out) if bands.applies(case, models) else None
     for (sc, start), res in zip(items, predict_scenarios(models, items), strict=True):
         band = (None if band_record is None else
-                bands.scenario_bands(models, sc, res, band_record, leg(models, sc)))
+                bands.scenario_bands(models, sc, res, band_record))
         for x in res["extrapolations"]:
             warnings.append(f"scenario {sc.name}: outside the fitted range: {limits.describe(x)}")
         entry = {"scenario": sc.name, "phase": sc.phase, "method": case.method,

@@ -93,8 +93,7 @@ def timings(case, out: Path, scen: Path, repeat: int) -> dict:
         items = [(sc, st) for sc, st in items]
         results, tp = best(lambda m=models, i=items: scenarios.predict_scenarios(m, i), repeat)
         _, tb = best(lambda m=models, i=items, rs=results: [
-            bands.scenario_bands(m, sc, dict(r, columns=dict(r["columns"])), rec,
-                                 scenarios.leg(m, sc))
+            bands.scenario_bands(m, sc, dict(r, columns=dict(r["columns"])), rec)
             for (sc, _), r in zip(i, rs, strict=True)], repeat)
         res[f"{phase} scenarios ({len(items)})"] = (tp, tb)
     return res

@@ -61,7 +61,7 @@ def predict_along(models, kind: str, levels_ft, mach, start_mass_kg: float,
                             tuple(map(float, levels_ft)), (float(start_mass_kg),), None, Path())
     res = scenarios.predict_scenario(models, sc)
     if band_record is not None:
-        bands.scenario_bands(models, sc, res, band_record, scenarios.leg(models, sc))
+        bands.scenario_bands(models, sc, res, band_record)
     cols, n = res["columns"], len(levels_ft)
     pad = {k: np.concatenate([v, np.full(n - v.size, np.nan)]) for k, v in cols.items()}
     return {"columns": pad, "stops": res["stops"], "extrapolations": res["extrapolations"]}
