@@ -53,11 +53,6 @@ def prediction_failures(out: Path) -> list[str]:
     return found
 
 
-def baseline_failure(out: Path) -> str | None:
-    """Why the paper method's build in ``out`` cannot be reported, or None."""
-    return recorded_failure(out) or ("; ".join(prediction_failures(out)) or None)
-
-
 def paper_failed(out: Path, rows: list[dict], exc: Exception, on_stage=None,
                  stages: tuple[str, ...] = ()) -> str:
     """A paper-method stage stopped: record why (the report's column), report its row
