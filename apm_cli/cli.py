@@ -28,7 +28,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from . import __version__, lineage
 from . import artefacts as art
-from .config import DRAG_MODELS, METHODS, load_case
+from .config import METHODS, POLAR_CHOICES, load_case
 from .console_tables import CompactTable as Table
 from .errors import ApmError, InputError, Terminated, mend_streams
 
@@ -193,21 +193,11 @@ class _Run:
         return s
 
     def _profile(self, workers, seed, profile, executor, scheduler):
-        case = self.case
-        if profile is not None:
-            from .ga import load_profile
-
-            s = load_profile(profile)
-            if case.ga.seed is not None:
-                s = s.replace(seed=case.ga.seed)
-        else:
-            s = case.ga_settings()
         if scheduler is not None and executor is None:
             executor = "dask"
-        given = {"workers": workers, "seed": seed, "executor": executor, "scheduler": scheduler}
-        changes = {k: v for k, v in given.items() if v is not None}
         try:
-            return s.replace(**changes) if changes else s
+            return self.case.ga_settings(profile, workers=workers, seed=seed, executor=executor,
+                                         scheduler=scheduler)
         except InputError as exc:  # name the option, not the function that checked it
             raise InputError(re.sub(r"^GASettings\.replace: ", "--", str(exc),
                                     flags=re.M)) from None
@@ -511,7 +501,7 @@ _fit_command("fit-fuel", "fit_fuel",
 
 PolarOpt = Annotated[
     str | None,
-    typer.Option("--polar", metavar="<" + "|".join((*DRAG_MODELS, "physical")) + ">",
+    typer.Option("--polar", metavar="<" + "|".join(POLAR_CHOICES) + ">",
                  help="The drag polar \\[default: the case's drag.model]."),
 ]
 
@@ -562,15 +552,10 @@ def _run_scenarios(r: _Run, scenario: Path, phase: str, strict: bool, polar: str
                       highlight=False)
 
 
-# The fitted polars fit-drag can write: the case's forms and, with method improved, the
-# identified one. Which of them a drag.json holds is checked where it is read
-# (store.load_polar).
-POLARS = (*DRAG_MODELS, "physical")
-
-
 def _check_polar(polar: str | None) -> str | None:
-    if polar is not None and polar not in POLARS:
-        raise InputError(f"--polar: must be one of {', '.join(POLARS)}, got {polar!r}")
+    """One of the polars fit-drag can write; which a drag.json holds: store.load_polar."""
+    if polar is not None and polar not in POLAR_CHOICES:
+        raise InputError(f"--polar: must be one of {', '.join(POLAR_CHOICES)}, got {polar!r}")
     return polar
 
 

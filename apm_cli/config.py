@@ -144,25 +144,9 @@ class ModelSpec:
 
 @dataclass(frozen=True)
 class Improvements:
-    """What ``method: improved`` changes besides its joint identification (thrust
-    correction, physical polar and idle fraction fitted together to the table rates,
-    identify.py, always on); each can be switched off to measure it (bench/ablation.py).
-
-    ========================  ==================================================
-    ``exact_schedule``        TAS and dV/dh from the speed schedule (ISA), not
-                              the linear Eq. (16)/(19)
-    ``fuel_burn``             mass = initial weight - ``fuel_kg`` (climb), or the
-                              table's weight along the descent
-    ``thrust_rating_breaks``  one Eq. (4) per band between the engines'
-                              ``rating_breaks_ft`` (the thrust steps there)
-    ``wide_bounds``           the case's ``models.<m>.bounds`` and
-                              ``coefficient_bounds`` apply (else, as for
-                              ``paper``, the paper's [-1, 1] for every coefficient)
-    ``fuel_model``            predictions take the mass along the path from the
-                              fuel model's burn (fuel.json), not the table's
-                              (with ``fuel_burn`` only)
-    ========================  ==================================================
-    """
+    """What ``method: improved`` changes besides its joint identification (always on);
+    each can be switched off to measure it (bench/ablation.py). What each does: the
+    table of docs/method.md, "What `method: improved` changes, and why"."""
 
     exact_schedule: bool = True
     fuel_burn: bool = True
@@ -234,11 +218,12 @@ class Case:
             return spec
         return ModelSpec(degrees=spec.degrees)
 
-    def ga_settings(self, **overrides):
-        """The GA profile with the case's seed and any CLI overrides applied."""
+    def ga_settings(self, profile=None, **overrides):
+        """The GA profile (the case's, or ``profile``) with the case's seed and any
+        overrides that are not None applied."""
         from .ga import load_profile
 
-        settings = load_profile(self.ga.profile)
+        settings = load_profile(self.ga.profile if profile is None else profile)
         if self.ga.seed is not None:
             settings = settings.replace(seed=self.ga.seed)
         changes = {k: v for k, v in overrides.items() if v is not None}
@@ -320,6 +305,10 @@ class _Reader:
                 return default
         return v
 
+    def getter(self, data: dict, section: str) -> Callable[..., Any]:
+        """``value`` for the keys of ``section``: ``get(key, kind, default, check)``."""
+        return lambda key, *args: self.value(data, key, f"{section}.{key}", *args)
+
 
 def _positive(v):
     if isinstance(v, float) and not math.isfinite(v):
@@ -354,18 +343,14 @@ def _bounds_pair(r: _Reader, v: Any, path: str) -> tuple[float, float] | None:
     return (float(v[0]), float(v[1]))
 
 
+_SCHEDULE_RANGES = {"low_cas_kt": (80, 450), "transition_altitude_ft": (0, 20000),
+                    "cas_kt": (80, 450), "mach": (0.1, 0.95)}
+
+
 def _schedule(r: _Reader, data: Any, key: str) -> SpeedSchedule | None:
-    fields = {"low_cas_kt", "transition_altitude_ft", "cas_kt", "mach"}
-    d = r.section(data, key, fields, fields)
-    vals = {
-        "low_cas_kt": r.value(d, "low_cas_kt", f"{key}.low_cas_kt", float, None, _between(80, 450)),
-        "transition_altitude_ft": r.value(
-            d, "transition_altitude_ft", f"{key}.transition_altitude_ft", float, None,
-            _between(0, 20000),
-        ),
-        "cas_kt": r.value(d, "cas_kt", f"{key}.cas_kt", float, None, _between(80, 450)),
-        "mach": r.value(d, "mach", f"{key}.mach", float, None, _between(0.1, 0.95)),
-    }
+    d = r.section(data, key, set(_SCHEDULE_RANGES), set(_SCHEDULE_RANGES))
+    vals = {k: r.value(d, k, f"{key}.{k}", float, None, _between(lo, hi))
+            for k, (lo, hi) in _SCHEDULE_RANGES.items()}
     if any(v is None for v in vals.values()):
         return None
     return SpeedSchedule(**vals)
@@ -472,14 +457,14 @@ def load_case(path: str | Path) -> Case:
                   {"name", "wing_area_m2", "sweep_deg", "thickness_to_chord", "mtow_kg",
                    "mzfw_kg"},
                   {"name", "wing_area_m2", "mtow_kg"})  # the others: see Aircraft
+    get = r.getter(a, "aircraft")
     aircraft = dict(
-        name=r.value(a, "name", "aircraft.name", str),
-        wing_area_m2=r.value(a, "wing_area_m2", "aircraft.wing_area_m2", float, None, _positive),
-        sweep_deg=r.value(a, "sweep_deg", "aircraft.sweep_deg", float, None, _between(0, 60)),
-        thickness_to_chord=r.value(a, "thickness_to_chord", "aircraft.thickness_to_chord", float,
-                                   None, _between(0.01, 0.3)),
-        mtow_kg=r.value(a, "mtow_kg", "aircraft.mtow_kg", float, None, _positive),
-        mzfw_kg=r.value(a, "mzfw_kg", "aircraft.mzfw_kg", float, None, _positive),
+        name=get("name", str),
+        wing_area_m2=get("wing_area_m2", float, None, _positive),
+        sweep_deg=get("sweep_deg", float, None, _between(0, 60)),
+        thickness_to_chord=get("thickness_to_chord", float, None, _between(0.01, 0.3)),
+        mtow_kg=get("mtow_kg", float, None, _positive),
+        mzfw_kg=get("mzfw_kg", float, None, _positive),
     )
 
     e = r.section(top.get("engines", _ABSENT), "engines",
@@ -491,9 +476,9 @@ def load_case(path: str | Path) -> Case:
                    {"mach", "altitude_ft"}, set())
     re_ = r.section(e.get("reference_engine", _ABSENT), "engines.reference_engine",
                     {"name", "takeoff_thrust_lbf"}, {"name", "takeoff_thrust_lbf"})
-    scaling = r.value(e, "scaling", "engines.scaling", str, "takeoff", _one_of(SCALINGS))
-    ref_thrust = r.value(e, "reference_point_thrust_lbf", "engines.reference_point_thrust_lbf",
-                         float, None, _positive)
+    get = r.getter(e, "engines")
+    scaling = get("scaling", str, "takeoff", _one_of(SCALINGS))
+    ref_thrust = get("reference_point_thrust_lbf", float, None, _positive)
     if scaling in ("reference_point", "interpolated") and ref_thrust is None \
             and "reference_point_thrust_lbf" not in e:
         r.problem("engines.reference_point_thrust_lbf",
@@ -515,28 +500,24 @@ def load_case(path: str | Path) -> Case:
         breaks = []
     te = r.section(e.get("temperature"), "engines.temperature", {"corner_k", "lapse_per_k"},
                    set())
+    get_t = r.getter(te, "engines.temperature")
+    get_rp = r.getter(rp, "engines.reference_point")
+    get_re = r.getter(re_, "engines.reference_engine")
     engines = dict(
-        temperature_corner_k=r.value(te, "corner_k", "engines.temperature.corner_k", float,
-                                     DEFAULT_CORNER_K, _between(-40.0, 60.0)),
-        temperature_lapse_per_k=r.value(te, "lapse_per_k", "engines.temperature.lapse_per_k",
-                                        float, DEFAULT_LAPSE_PER_K, _between(0.0, 0.05)),
+        temperature_corner_k=get_t("corner_k", float, DEFAULT_CORNER_K, _between(-40.0, 60.0)),
+        temperature_lapse_per_k=get_t("lapse_per_k", float, DEFAULT_LAPSE_PER_K,
+                                      _between(0.0, 0.05)),
         rating_breaks_ft=tuple(float(b) for b in breaks),
-        name=r.value(e, "name", "engines.name", str),
-        count=r.value(e, "count", "engines.count", int, None, _between(1, 8)),
-        takeoff_thrust_lbf=r.value(e, "takeoff_thrust_lbf", "engines.takeoff_thrust_lbf", float,
-                                   None, _positive),
-        max_climb_thrust_lbf=r.value(e, "max_climb_thrust_lbf", "engines.max_climb_thrust_lbf",
-                                     float, None, _positive),
+        name=get("name", str),
+        count=get("count", int, None, _between(1, 8)),
+        takeoff_thrust_lbf=get("takeoff_thrust_lbf", float, None, _positive),
+        max_climb_thrust_lbf=get("max_climb_thrust_lbf", float, None, _positive),
         reference_point_thrust_lbf=ref_thrust,
-        reference_mach=r.value(rp, "mach", "engines.reference_point.mach", float, 0.8,
-                               _between(0.0, 0.95)),
-        reference_altitude_ft=r.value(rp, "altitude_ft", "engines.reference_point.altitude_ft",
-                                      float, 35000.0, _between(1000, 60000)),
+        reference_mach=get_rp("mach", float, 0.8, _between(0.0, 0.95)),
+        reference_altitude_ft=get_rp("altitude_ft", float, 35000.0, _between(1000, 60000)),
         scaling=scaling,
-        reference_name=r.value(re_, "name", "engines.reference_engine.name", str),
-        reference_takeoff_thrust_lbf=r.value(
-            re_, "takeoff_thrust_lbf", "engines.reference_engine.takeoff_thrust_lbf", float,
-            None, _positive),
+        reference_name=get_re("name", str),
+        reference_takeoff_thrust_lbf=get_re("takeoff_thrust_lbf", float, None, _positive),
     )
 
     d = r.section(top.get("data", _ABSENT), "data",
@@ -585,10 +566,10 @@ def load_case(path: str | Path) -> Case:
         drag_model = "physical" if method == "improved" else "ccdrdp"
     de = r.section(top.get("descent"), "descent", {"throttle", "throttle_fixed", "weight_kg"},
                    set())
-    descent_weight_kg = r.value(de, "weight_kg", "descent.weight_kg", float, None, _positive)
-    throttle = r.value(de, "throttle", "descent.throttle", str, "fitted", _one_of(THROTTLES))
-    throttle_fixed = r.value(de, "throttle_fixed", "descent.throttle_fixed", float, 0.1,
-                             _between(0.0, 1.0))
+    get = r.getter(de, "descent")
+    descent_weight_kg = get("weight_kg", float, None, _positive)
+    throttle = get("throttle", str, "fitted", _one_of(THROTTLES))
+    throttle_fixed = get("throttle_fixed", float, 0.1, _between(0.0, 1.0))
 
     pr = r.section(top.get("predict"), "predict", {"step_ft"}, set())
     step_ft = r.value(pr, "step_ft", "predict.step_ft", float, 50.0, _between(1.0, 1000.0))
@@ -733,14 +714,12 @@ def _identification(r: _Reader, data: Any) -> dict:
         pr = r.section(d["idle_prior"], f"{key}.idle_prior",
                        {"fraction", "sigma", "rate_sigma_ft_min", "source"},
                        {"fraction", "sigma", "source"})
+        get = r.getter(pr, f"{key}.idle_prior")
         vals = {
-            "fraction": r.value(pr, "fraction", f"{key}.idle_prior.fraction", float, None,
-                                _between(0.0, 1.0)),
-            "sigma": r.value(pr, "sigma", f"{key}.idle_prior.sigma", float, None, _positive),
-            "rate_sigma_ft_min": r.value(pr, "rate_sigma_ft_min",
-                                         f"{key}.idle_prior.rate_sigma_ft_min", float, None,
-                                         _positive),
-            "source": r.value(pr, "source", f"{key}.idle_prior.source", str, ""),
+            "fraction": get("fraction", float, None, _between(0.0, 1.0)),
+            "sigma": get("sigma", float, None, _positive),
+            "rate_sigma_ft_min": get("rate_sigma_ft_min", float, None, _positive),
+            "source": get("source", str, ""),
         }
         if vals["fraction"] is not None and vals["sigma"] is not None:
             out["idle_prior"] = vals
