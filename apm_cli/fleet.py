@@ -1,15 +1,10 @@
 """Rebuild several cases in one go, every GA fit on the same executor.
 
 :func:`run_fleet` loads every config first (so a typo in the last one fails
-before any fitting), then runs the library stages of each case, for each
-method, in pipeline order::
-
-    fit-thrust, fit-altitude, fit-velocity, derive-drag, fit-drag,
-    predict-climb, predict-descent
-
-into ``out_root/<case>/`` (``improved``) and ``out_root/<case>/paper/``
-(``paper``), the folders ``make`` uses.  With ``executor="dask"`` one Dask
-client (and, without ``scheduler``, one local cluster) serves the whole fleet.
+before any fitting), then runs every stage of ``apm run`` (``run.STAGES``, none
+skipped) of each case, for each method, into the folders ``make`` uses. With
+``executor="dask"`` one Dask client (and, without ``scheduler``, one local
+cluster) serves the whole fleet.
 
 Command line (``make fleet`` calls it)::
 
@@ -26,17 +21,14 @@ import contextlib
 import dataclasses
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from apm_cli import stages
+from apm_cli import run
 from apm_cli.config import METHODS, Case, load_case
 from apm_cli.errors import ApmError, InputError
 from apm_cli.ga import executors
-
-STAGES = ("fit-thrust", "fit-altitude", "fit-velocity", "derive-drag", "fit-drag",
-          "fit-fuel", "predict-climb", "predict-descent")
 
 
 class FleetError(ApmError):
@@ -45,20 +37,6 @@ class FleetError(ApmError):
     def __init__(self, message: str, exit_code: int):
         super().__init__(message)
         self.exit_code = exit_code
-
-
-def _stage_calls(case: Case, out: Path, settings, progress) -> list[tuple[str, Callable]]:
-    return [
-        ("fit-thrust", lambda: stages.fit_thrust(case, out, settings, progress)),
-        ("fit-altitude", lambda: stages.fit_altitude(case, out, settings, progress)),
-        ("fit-velocity", lambda: stages.fit_velocity(case, out, settings, progress)),
-        ("derive-drag", lambda: stages.derive_drag(case, out)),
-        ("fit-drag", lambda: stages.fit_drag(case, out, settings, progress)),
-        ("fit-fuel", lambda: stages.fit_fuel_where_available(case, out, settings, progress)),
-        ("predict-climb", lambda: stages.predict_climb(case, out)),
-        ("predict-descent", lambda: stages.predict_descent(case, out, settings,
-                                                           progress=progress)),
-    ]
 
 
 def _load(config_paths: Sequence[str | Path]) -> list[Case]:
@@ -108,7 +86,7 @@ def run_fleet(
             out = Path(out_root) / case.case
             plan.append((dataclasses.replace(case, method=method),
                          out / "paper" if method == "paper" else out, settings))
-    show = _Display(len(plan) * len(STAGES)) if display else None
+    show = _Display(len(plan) * len(run.STAGES)) if display else None
     results = []
     try:
         shared = (executors.session(scheduler=scheduler, workers=workers)
@@ -118,13 +96,13 @@ def run_fleet(
                 started = time.perf_counter()
                 summaries = {}
                 progress = show.ga_progress if show is not None else None
-                for stage, call in _stage_calls(case, out, settings, progress):
+                for spec in run.STAGES:
                     if show is not None:
-                        show.start(f"{case.case} ({case.method}) {stage}")
+                        show.start(f"{case.case} ({case.method}) {spec.name}")
                     try:
-                        summaries[stage] = call()
+                        summaries[spec.name] = run.run_stage(spec, case, out, settings, progress)
                     except ApmError as exc:
-                        raise FleetError(f"{case.path} ({case.method}) {stage}: {exc}",
+                        raise FleetError(f"{case.path} ({case.method}) {spec.name}: {exc}",
                                          exc.exit_code) from exc
                     if show is not None:
                         show.advance()
@@ -150,14 +128,9 @@ class _Display:
             TimeElapsedColumn,
         )
 
-        self.bar = Progress(
-            TextColumn("[bold]{task.description:<10}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[info]}"),
-            console=Console(stderr=True),
-        )
+        self.bar = Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(),
+                            MofNCompleteColumn(), TimeElapsedColumn(),
+                            TextColumn("{task.fields[info]}"), console=Console(stderr=True))
         self.steps = self.bar.add_task("stages", total=total_steps, info="")
         self.runs = self.bar.add_task("GA runs", total=None, info="")
         self.done_runs = 0

@@ -202,7 +202,7 @@ def test_fleet_shares_one_local_cluster(tmp_path, monkeypatch, capsys):
         return stage
 
     def plain_stage(name):
-        def stage(case, out):
+        def stage(case, out, allow_dropped=False):
             calls.append((name, case.method, out, None, None))
             return {"stage": name}
         return stage
