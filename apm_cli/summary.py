@@ -28,29 +28,24 @@ def clear_failure(out: Path) -> None:
     (Path(out) / FAILED).unlink(missing_ok=True)
 
 
+def _read(path: Path) -> dict:
+    """The JSON artefact at ``path``; {} when it is missing or damaged."""
+    try:
+        return art.read_json(path)
+    except (InputError, ValueError):
+        return {}
+
+
 def recorded_failure(out: Path) -> str | None:
     """The reason ``apm run`` recorded for this folder, or None."""
-    path = Path(out) / FAILED
-    if not path.is_file():
-        return None
-    try:
-        rec = art.read_json(path)
-        return f"{rec['stage']}: {rec['reason']}"
-    except (InputError, KeyError, TypeError, ValueError):
-        return None
+    rec = _read(Path(out) / FAILED)
+    return f"{rec['stage']}: {rec['reason']}" if "stage" in rec and "reason" in rec else None
 
 
 def prediction_failures(out: Path) -> list[str]:
     """The trajectories a method's predict stages could not complete (their ``failures``)."""
-    found = []
-    for phase in ("climb", "descent"):
-        path = Path(out) / f"{phase}_errors.json"
-        if path.is_file():
-            try:
-                found += [f"predict-{phase}: {f}" for f in art.read_json(path).get("failures", [])]
-            except (InputError, ValueError):
-                pass
-    return found
+    return [f"predict-{phase}: {f}" for phase in ("climb", "descent")
+            for f in _read(Path(out) / f"{phase}_errors.json").get("failures", [])]
 
 
 def paper_failed(out: Path, rows: list[dict], exc: Exception, on_stage=None,
@@ -90,13 +85,7 @@ def failure_line(method: str, why: str) -> str:
 # Identification results that are numbers but not physics: a part pinned at its bound.
 def identification_warnings(out: Path) -> list[str]:
     """A thrust-correction knot or an idle value of ``identification.json`` at its bound."""
-    path = Path(out) / "identification.json"
-    if not path.is_file():
-        return []
-    try:
-        ident = art.read_json(path)
-    except (InputError, ValueError):
-        return []
+    ident = _read(Path(out) / "identification.json")
     warnings = []
     idle = ident.get("idle") or {}
     lo, hi = idle.get("bounds") or (0.0, 1.0)
@@ -148,15 +137,8 @@ def _method_lines(label: str, out: Path, failure: str | None) -> list[str]:
 
 
 def _scenario_lines(label: str, out: Path) -> list[str]:
-    path = out / "scenarios" / "summary.json"
-    if not path.is_file():
-        return []
-    try:
-        entries = art.read_json(path).get("scenarios", [])
-    except (InputError, ValueError):
-        return []
     lines = []
-    for e in entries:
+    for e in _read(out / "scenarios" / "summary.json").get("scenarios", []):
         stats = e.get("stats") or {}
         what = (f"time MAPE {_pct(stats)}" if stats.get("mape_pct") is not None
                 else "no reference table")
@@ -168,17 +150,10 @@ def band_lines(out: Path) -> list[str]:
     """The widest 90 % time band of the predictions (apm_cli/bands.py) and what drives it."""
     found = []
     for phase in ("climb", "descent"):
-        try:
-            b = (art.read_json(out / f"{phase}_errors.json").get("bands") or {}).get("time")
-        except (InputError, ValueError):
-            b = None
+        b = (_read(out / f"{phase}_errors.json").get("bands") or {}).get("time")
         if b:
             found.append((b["max_half_width_pct"], f"{phase} table", b))
-    try:
-        entries = art.read_json(out / "scenarios" / "summary.json").get("scenarios", [])
-    except (InputError, ValueError):
-        entries = []
-    for e in entries:
+    for e in _read(out / "scenarios" / "summary.json").get("scenarios", []):
         b = (e.get("bands") or {}).get("time")
         if b:
             found.append((b["max_half_width_pct"], f"scenario {e.get('scenario')}", b))
