@@ -1,50 +1,18 @@
 """Fuel-flow model: climb fuel flow from the APM's thrust, descent (idle) fuel flow.
 
-Climb, per engine, the corrected-parameter form of Senzig, Fleming and
-Iovinelli (2009), "Modeling of terminal-area airplane fuel consumption",
-Journal of Aircraft 46(4), 1089-1093 (the departure fuel-flow model of the
-FAA's AEDT), with one added rate term:
+Climb, per engine, Senzig, Fleming and Iovinelli's (2009) corrected-parameter form
+(AEDT's departure fuel flow) with one rate term, ``h`` in 10 km, ``dh/dt`` in 10 m/s:
 
     ff / (delta sqrt(theta)) = Fc (k1 + k2 M + k3 h + k4 Fc) + k5 (dh/dt)
     Fc = T / (n delta F_to)
 
-``T`` the APM's total thrust, ``n`` the engine count, ``F_to`` the case's
-sea-level static take-off thrust per engine, ``delta``/``theta`` the ISA
-pressure/temperature ratios, ``h`` in units of 10 km and ``dh/dt`` in units of
-10 m/s. ``Fc (k1 + k2 M + k3 h)`` is a thrust-specific fuel consumption that
-rises with Mach and falls with altitude, ``k4`` the engine's departure from
-constant TSFC with power. Corrected fuel flow against corrected thrust is the
-engine-similarity law (Walsh & Fletcher, Gas Turbine Performance, ch. 4).
-
-Why the rate term: along a climb schedule M is a function of h, and the APM's
-thrust Eq. (4) is a function of (M, h), so without it every weight would get
-the same fuel flow at a given altitude. The engines that made the bundled
-tables do not behave so: their climb rating rises with the rate of climb
-(OpenAP's climb thrust, Bartel & Young 2008 with a rate-dependent exponent),
-and their fuel flow differs between the lightest and heaviest weight by up to
-5 % at the same altitude. The APM's polar absorbs the thrust error for the
-trajectory (ERRATA); for the fuel it must come from somewhere, and the rate of
-climb, which the APM predicts, is where it physically comes from. Measured on
-the bundled B737-400 (``bench/fuel_forms.md``, fuel to climb along the table's
-times): MAPE 0.51 % (-1.29 .. +0.96 %) without k5, 0.046 % (-0.17 .. +0.18 %)
-with it; BADA 3's ``eta T`` and OpenAP 1.x's cubic in thrust ratio leave
-0.53 % and 0.51 %.
-
-Descent, per engine, BADA 3's idle fuel flow (EUROCONTROL, User Manual for
-the Base of Aircraft Data, revision 3.x, section 3.9: ``f_min = Cf3 (1 -
-h/Cf4)``), with a quadratic term:
+Descent, per engine, BADA 3's idle fuel flow with a quadratic term:
 
     ff_idle = d0 + d1 h + d2 h^2
 
-Idle fuel flow depends on the altitude and the schedule's Mach (itself a
-function of h) but not on the mass, and BADA's linear law leaves 1.6 % RMS on
-the bundled descents, the quadratic 0.09 %.
-
-Both are linear in their coefficients; the fits are to the interval-mean fuel
-flow of the tables, ``(fuel_{i+1} - fuel_i) / (t_{i+1} - t_i)``, against the
-time-weighted mean of the design over the same interval, so that the fitted
-model integrates back to the table's fuel increments (the certificate is the
-bound-constrained least squares of exactly that).
+Both are fitted to the tables' interval-mean fuel flow against the time-weighted
+mean of the design over each interval, so the model integrates back to the table's
+fuel increments. Why this form, and what each term is worth: docs/fuel.md.
 """
 
 from __future__ import annotations

@@ -12,9 +12,8 @@ and writes ``OUT/report/``:
   to climb and to descend (all, below and above the crossover) for both
   methods and the baseline polars, with the paper's published figures;
 - ``figures/*.png`` and ``report.html`` (self-contained: inline CSS, images
-  as data URIs); with ``improved.joint_identification``, both show the tables
-  the identification fitted, its singular values and weakest direction
-  (report/identification.py).
+  as data URIs), with the joint identification's tables, singular values and
+  weakest direction (report/identification.py).
 
 Two caches live next to them, each keyed by a sha256 of everything it depends
 on (artefacts, tables, case, GA settings, package sources): ``baselines.json``
@@ -80,29 +79,11 @@ def _usable(run: Run | None, paper: dict, case, failed: dict) -> Run | None:
 
 
 def build(case, out: Path, table2_path: Path | None = None) -> dict:
-    """Write ``out/report/`` from the artefacts in ``out`` (and ``out/paper``).
-
-    Parameters
-    ----------
-    case : Case
-        The loaded case (its method is ignored: ``out`` holds the improved
-        pipeline, ``out/paper`` the paper method).
-    out : Path
-        The build folder of the case.
-    table2_path : Path, optional
-        The paper's Table 2 YAML [default: ``datasets/paper/table2.yaml``].
-
-    Returns
-    -------
-    dict
-        ``{"table2": {...}, "html": Path, "figures": [Path, ...], "errors_md": Path}``.
-
-    Raises
-    ------
-    InputError
-        If an artefact is missing or damaged (naming the stage to run), or the
-        Table 2 file is missing or invalid.
-    """
+    """Write ``out/report/`` from the artefacts in ``out`` (the improved pipeline; the
+    case's method is ignored) and ``out/paper``; ``table2_path``: the paper's Table 2
+    YAML [default: the bundled one]. Returns ``{"table2", "html", "figures", "errors_md",
+    "truth"}``; a missing or damaged artefact (naming the stage to run) or Table 2 file
+    is an InputError."""
     out = Path(out)
     paper = load_paper_table(table2_path or default_table2_path())
     improved, paper_run, paper_ga = _runs(case, out)
