@@ -67,7 +67,8 @@ def lemire(u, r, spare, s):
 
 
 def reference_breed(k, G, f, keep, d):
-    """The next population as kernels' docstring describes it, pair by pair, child by child."""
+    """The next population as docs/ga.md (the fused kernels) describes it, pair by pair, child
+    by child."""
     pop, n = G.shape
     e, T, L, bits = len(keep), k.tournament_size, k.length, k.bits
     n_pairs, n_kids = d.pairs.shape[0], pop - len(keep)

@@ -1,56 +1,13 @@
 """The GA of section 4.1 of the paper, an improved variant, and the best-of-runs driver.
 
-Paper variant
-    Each coefficient a ``bits``-bit Gray-coded word mapped linearly onto
-    ``[lower_i, upper_i]``; tournament selection, two-point crossover (rate
-    0.85), bit-flip mutation (rate 1 / chromosome length), ``elites`` best
-    copied unchanged, generational replacement; best of ``runs`` runs.
-    With two-point crossover a generation runs on the fused kernels of
-    :mod:`apm_cli.ga.kernels` (compiled with numba when it is installed,
-    numpy otherwise; the same bits either way).
-
-Improved variant (still a GA)
-    The same chromosome, selection, crossover, bit-flip mutation and elitism,
-    on an *adaptive encoding*.  A chromosome's words decode to coordinates
-    ``z`` in ``[-1, 1)`` of a frame ``(m, B)``: ``c = clip(m + B z, lower,
-    upper)``.  The frame starts as the box itself (the paper's encoding) and
-    every ``refresh`` generations it is re-learnt from the population:
-
-    * ``m`` is the best individual (so it is exactly representable: z = 0 is a
-      lattice point, and elitism survives the re-encoding);
-    * the columns of ``B`` are the principal axes of the best
-      ``learn_fraction`` of the population (eigenvectors of their
-      covariance), each scaled to ``window_sigmas`` standard deviations.
-
-    Then the whole population is re-encoded in the new frame (decoded
-    coefficients expressed as ``z``, rounded to the lattice).  This is dynamic
-    parameter encoding (Schraudolph & Belew 1992: the encoding window of each
-    parameter is re-centred on the elite and shrunk as the population
-    converges, so the 20 bits resolve ever finer) generalised from one window
-    per coordinate to a rotated window, as in the adaptive encoding of
-    covariance-learning EAs (Hansen 2008, "Adaptive encoding: how to render
-    search coordinate system invariant").  On an ill-conditioned quadratic
-    the elite set is elongated along the valley, so in the learnt frame the
-    objective is roughly isotropic and a single bit flip moves along an
-    eigen-direction rather than fighting the correlation of the coefficients.
-    No gradient, no Newton or least-squares step and no knowledge of the
-    objective's form enter the search: the frame is a statistic of the
-    selected individuals, and the variation is plain crossover and bit-flip
-    mutation of Gray-coded words.  Bounds hold because decoding clips into
-    the box (points of the window outside the box land on its faces, which
-    is where bound-constrained optima sit).
-
-    Lattice: with the box frame the variant searches the paper's lattice
-    (2^bits values per coefficient); after re-encoding, its lattice is
-    ``m + B (k - 2^(bits-1)) / 2^(bits-1)``, whose step shrinks with the window,
-    so the improved variant is not limited by the paper lattice's resolution
-    and its target is a gap of 1e-6 to the continuous certificate itself.
-    ``lattice_gap`` in the result reports the paper lattice's own limit.
-
-Determinism: run r draws only from ``SeedSequence(seed).spawn(runs)[r]``, so
-results do not depend on how runs are spread over worker processes, nor on the
-executor (in-process, a local process pool, or Dask tasks; see
-:mod:`apm_cli.ga.executors`).
+Paper variant: Gray-coded words on the box, tournament selection, two-point
+crossover, bit-flip mutation, elitism, best of ``runs`` (on the fused kernels of
+:mod:`apm_cli.ga.kernels` with two-point crossover). Improved variant: the same
+operators on an adaptive encoding, a frame ``c = clip(m + B z, lower, upper)``
+re-learnt every ``refresh`` generations from the elite (dynamic parameter
+encoding with a rotated window; no gradient or least-squares step). Run r draws
+only from ``SeedSequence(seed).spawn(runs)[r]``: the same bits on any executor.
+How and why, at length: docs/ga.md, "How the two variants search".
 """
 
 from __future__ import annotations

@@ -1,55 +1,16 @@
 """Fused generation kernels of the paper variant: numpy, and numba when installed.
 
-One generation of the paper variant (tournament selection, two-point
-crossover, bit-flip mutation, elitism, decode, fitness) is
-
-:func:`draw`
-    one block of raw 64-bit words from the run's bit generator (one
-    ``random_raw`` call), split into the blocks of a :class:`Draws`;
-``breed``
-    the next population from the current one and those words (integer
-    operations only; every random choice is derived from the words as
-    described below);
-``evaluate``
-    decode and fitness of the children; for a
-    :class:`~apm_cli.ga.objective.QuadraticObjective` fused into one pass with
-    a fixed order of floating-point operations (see :func:`quadratic_numpy`);
-:meth:`PaperKernel.generation`
-    the three, plus the best child for the next elite, in one compiled call
-    with numba.
-
-Random choices from raw words (uniform integers exact, by rejection; crossing
-exactly numpy's test; flip counts to the float64 accuracy of the binomial
-tail probabilities):
-
-* a tournament entrant, uniform in ``0 .. pop-1``, and a cut point,
-  ``1 + `` uniform in ``0 .. L-2`` (L genes per chromosome), from one 32-bit
-  half word each by Lemire's multiply-shift with rejection;
-* whether a pair is crossed: the top 53 bits of a word below
-  ``ceil(rate 2^53)``, which is numpy's ``random() < rate``;
-* bit-flip mutation: a child's number of flipped genes c is one word compared
-  with the binomial(L, rate) tail thresholds ``2^64 P(X >= c)`` (tail
-  probabilities from ``scipy.special.bdtrc``, float64 accurate), and the
-  genes are a uniform c-subset by Floyd's algorithm from 32-bit half words of
-  the positions block.  A binomial count with a uniform subset of that size
-  is one Bernoulli(rate) per gene, at about one word per child instead of
-  one exponential per flip.
-
-A half word that Lemire's method rejects (probability below range / 2^32:
-5e-6 for an entrant at population 20,000) is replaced by the low half of
-the next word of the spare block, in a fixed order (pairs in order:
-entrants, then cut points; then children in order).  When a block runs short
-(more flips than 8 standard deviations above the mean; more rejections than
-spare words) it is extended with further words of the generator and the
-generation bred again: still a function of the seed alone.
-
-Each of ``breed`` and ``evaluate`` exists twice: vectorised numpy (always
-available) and a compiled loop (:mod:`apm_cli.ga._numba_kernels`, used when
-the optional ``numba`` is installed: ``pip install 'apm-cli[fast]'``).  The
-raw words come from numpy in both cases and the kernels perform the same
-integer and IEEE operations in the same order, so both backends give the
-same bits; the choice only changes the speed.  ``APM_GA_KERNEL=numpy`` (or
-``numba``) forces one.
+A generation is :func:`draw` (one block of raw 64-bit words from the run's bit
+generator, split into a :class:`Draws`), ``breed`` (the next population from
+those words, integer operations only), ``evaluate`` (decode and fitness; fused
+for a :class:`~apm_cli.ga.objective.QuadraticObjective`, see
+:func:`quadratic_numpy`) and :meth:`PaperKernel.generation` (the three and the
+next elite, one compiled call with numba). ``breed`` and ``evaluate`` exist in
+numpy and in :mod:`apm_cli.ga._numba_kernels`, with the same integer and IEEE
+operations in the same order: the same bits either way (``APM_GA_KERNEL=numpy``
+or ``numba`` forces one). How each random choice is derived from the raw words
+(Lemire's rejection, numpy's crossing test, binomial flip counts with Floyd's
+subsets, the spare block): docs/ga.md, "The paper variant's fused kernels".
 """
 
 from __future__ import annotations

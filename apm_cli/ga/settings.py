@@ -20,45 +20,8 @@ EXECUTORS = ("local", "dask")
 
 @dataclass(frozen=True)
 class GASettings:
-    """Settings of one GA fit (best of ``runs`` independent runs).
-
-    ==================  =======================================================
-    field               meaning
-    ==================  =======================================================
-    variant             ``"paper"`` (section 4.1 as published) or ``"improved"``
-                        (adaptive encoding, see :mod:`apm_cli.ga.engine`)
-    solver              ``"ga"`` or ``"lsq"`` (return the bound-constrained
-                        least-squares certificate itself; linear fits only)
-    population          individuals per generation
-    generations         generations per run (the improved variant may stop
-                        earlier once its encoding window has collapsed)
-    runs                independent runs; the best one is kept
-    bits                bits per coefficient (Gray code), 2..30
-    tournament_size     individuals per tournament
-    crossover_rate      probability that a pair of parents is crossed
-    mutation_rate       bit-flip probability; ``None`` -> 1 / chromosome length
-    elites              best individuals copied unchanged to the next generation
-    seed                root of ``numpy.random.SeedSequence``; run r uses child r
-    workers             processes; ``None`` -> ``os.cpu_count()``, 1 -> in-process
-                        (with ``executor: dask`` and no ``scheduler``: the
-                        size of the local Dask cluster)
-    executor            ``"local"`` (in-process or a local process pool) or
-                        ``"dask"`` (one Dask task per run, see
-                        :mod:`apm_cli.ga.executors`); results are identical
-    scheduler           Dask scheduler address (``"tcp://host:8786"``);
-                        ``None`` with ``executor: dask`` -> a local cluster
-    crossover           ``"two-point"`` (paper) or ``"uniform"`` (per word)
-    refresh             improved: generations between re-encodings
-    learn_fraction      improved: fraction of the population (the best ones)
-                        the encoding frame is learnt from
-    window_sigmas       improved: half-width of the encoding window, in
-                        standard deviations of that elite set along each axis
-    learn_rate          improved: weight of the new elite set in the learnt
-                        shape of the window (0 keeps the axes of the box)
-    min_scale           improved: stop a run once the window half-width is below
-                        ``min_scale`` times the bound range (float64 limit)
-    ==================  =======================================================
-    """
+    """Settings of one GA fit (best of ``runs`` independent runs); what each field means,
+    and its default: docs/data.md, "GA profiles"."""
 
     variant: str = "improved"
     solver: str = "ga"
