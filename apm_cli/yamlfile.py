@@ -77,26 +77,11 @@ def _one_line(text: str) -> str:
 
 
 def load_yaml(path: str | Path, what: str = "YAML file") -> Any:
-    """Parse a small YAML file safely; every problem is one ``InputError`` line.
-
-    Parameters
-    ----------
-    path : path-like
-    what : str
-        What the file is ("config file", "GA profile", "scenario file"), for
-        the messages.
-
-    Returns
-    -------
-    The parsed document (None for an empty file).
-
-    Raises
-    ------
-    InputError
-        Not found, larger than ``MAX_YAML_BYTES``, not UTF-8, not valid YAML,
-        an anchor or alias, a duplicate key, or nested deeper than
-        ``MAX_YAML_DEPTH``; the message names the file (and the line).
-    """
+    """Parse a small YAML file safely (None for an empty file); ``what`` names the file
+    in the messages ("config file", "GA profile"). Not found, larger than
+    ``MAX_YAML_BYTES``, not UTF-8, not YAML, an anchor or alias, a duplicate key, or
+    nested deeper than ``MAX_YAML_DEPTH``: one InputError line naming the file (and
+    the line)."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:

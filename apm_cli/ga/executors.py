@@ -1,32 +1,17 @@
 """Where the independent runs of a best-of-N GA fit execute.
 
-``executor: local`` (the default)
-    ``workers == 1``: every run in this process, one after the other;
-    otherwise a local process pool (forkserver or spawn) of
-    ``min(workers, runs)`` processes.
-``executor: dask``
-    One Dask task per run, carrying only what the run needs: its seed (child r
-    of ``SeedSequence(seed)``), the settings, the bounds and the objective
-    (for a linear fit the :class:`~apm_cli.ga.objective.QuadraticObjective`,
-    a few ``n_coef x n_coef`` arrays; the data never travel).  Tasks are
-    submitted with ``pure=False`` and ``retries=RETRIES``; when a worker dies
-    mid-run, the scheduler re-runs its task elsewhere (a nanny restarts the
-    worker) and, as a run is a pure function of its seed, the result is the
-    same.  A run that cannot be completed (its workers died too often, the
-    scheduler went away) fails the fit with an :class:`~apm_cli.errors.ApmError`
-    that says how many runs were lost: a best-of over the runs that happen to
-    be back would silently depend on the cluster's health.
+``executor: local``: with ``workers == 1`` every run in this process, else a local
+process pool (forkserver or spawn) of ``min(workers, runs)`` processes.
+``executor: dask``: one Dask task per run (``pure=False``, ``retries=RETRIES``)
+carrying its seed, the settings, the bounds and the objective, never the data; a
+run lost for good fails the fit with an ApmError that counts the lost runs (a
+best-of over the runs that came back would depend on the cluster's health).
+``scheduler`` names a cluster; without one a ``LocalCluster`` of ``workers``
+one-thread processes serves the fit, or every fit of a :func:`session`.
 
-    ``scheduler`` names an existing cluster (``"tcp://host:8786"``; its workers
-    need the same version of ``apm-cli`` installed).  Without one, a
-    ``LocalCluster`` of ``workers`` (default: ``os.cpu_count()``) processes
-    with one thread each is started for the fit and closed after it.  Wrap
-    several fits in :func:`session` to share one client (and one local
-    cluster) between them, as :mod:`apm_cli.fleet` does.
-
-Each executor returns ``{run: (coef, mse, history, generations_run)}``; the
-caller checks that every run is there and picks the best exactly as for the
-in-process loop, so the executor never changes the result.
+Each executor returns ``{run: (coef, mse, history, generations_run)}``; the caller
+picks the best as for the in-process loop, so the executor never changes the
+result (docs/ga.md, "Running the GA on a Dask cluster").
 """
 
 from __future__ import annotations
