@@ -1,26 +1,13 @@
 """BADA 3 coefficient files from the APM: the projection and the fixed-width writer.
 
-BADA 3's forms (EUROCONTROL, User Manual for the Base of Aircraft Data revision 3.x,
-sections 3.6-3.9), Hp in ft, thrust in N for the whole aircraft:
-
-- maximum climb thrust ``Ctc1 (1 - Hp/Ctc2 + Ctc3 Hp^2)`` (altitude only), the temperature
-  terms ``Ctc4``/``Ctc5`` from the case (engines.temperature);
-- descent thrust ``Ctdes_low`` / ``Ctdes_high`` x maximum climb thrust below / above
-  ``Hp_des``;
-- drag ``CD0 + CD2 C_L^2`` with ``C_L = 2 m g / (rho V^2 S)`` (level flight);
-- fuel flow ``Cf1 (1 + V_kt/Cf2) T / 1000`` kg/min, idle ``Cf3 (1 - Hp/Cf4)`` kg/min.
-
-The drag and the fuel flows are fitted by linear least squares to the APM's own parts over
-the envelope (envelope.py): the drag weighted by the rate of climb a newton makes there (the
-identification's rate residual), fuel flows by the time each row stands for. The climb
-thrust and the idle are fitted to what a user sees, BADA's time to every level of the
-case's climbs and from every level of its descent against apm's (docs/export.md). The
-coefficients are rounded to what the files hold before the errors are
-measured, so export.json reports the files' own error. The file layout follows the BADA 3
-files (the demo files pyBADA ships; BlueSky's fixed-width formats in
-bluesky/traffic/performance/bada/coeff_bada.py): every data line starts ``CD``, numbers
-sit in 10-character fields, and every line ends ``" /"`` (pyBADA drops the last field of
-a line without it).
+The forms (BADA 3 user manual, sections 3.6-3.9) and what each is fitted to:
+docs/export.md. In short: drag and fuel flows by linear least squares to the APM's
+own parts over the envelope (envelope.py), the climb thrust and the idle to apm's
+times to every level. The coefficients are rounded to what the files hold before the
+errors are measured, so export.json reports the files' own error. The layout is
+BADA 3's (pyBADA's demo files, BlueSky's coeff_bada.py): data lines start ``CD``,
+numbers sit in 10-character fields, every line ends ``" /"`` (pyBADA drops the last
+field of a line without it).
 """
 
 from __future__ import annotations
