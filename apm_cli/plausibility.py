@@ -14,11 +14,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import artefacts as art
+from .atmosphere import G0
 from .config import Case
 from .errors import InputError
 from .isa_deviation import schedule_tas_m_s
+from .units import FT_M, ft_to_m, m_s_to_kt
 from .units import LB_KG as KG_PER_LB
-from .units import ft_to_m, m_s_to_kt
+from .units import LBF_N as N_PER_LBF
 
 # No transport aircraft's operating empty mass is below half its zero-fuel mass
 # (B737-400: 0.63, A320: 0.67); a lighter weight is a unit or typing error.
@@ -58,9 +60,9 @@ WARN_THRUST_TO_WEIGHT = 0.18
 ENGINE_THRUST_LBF = (2_000.0, 150_000.0)  # per engine, take-off; GE90-115B: 115,300
 REFERENCE_POINT_FRACTION = (0.05, 1.0)  # reference-point thrust / take-off thrust
 MAX_NORMALISED_BOUND = 1_000.0  # models.*.bounds are in normalised units ([-1, 1] the paper's)
-G0 = 9.80665
-SQFT_PER_M2 = 1 / 0.3048**2
-N_PER_LBF = 4.4482216152605
+SQFT_PER_M2 = 1 / FT_M**2
+# A mass given in another unit, for the messages: (unit, to kg, "kg").
+_KG_UNITS = [("lb", lambda v: v * KG_PER_LB, "kg"), ("t", lambda v: v * 1000, "kg")]
 
 
 def _unit_hint(value: float, ok, candidates) -> str:
@@ -85,7 +87,7 @@ def check_case(case: Case) -> list[str]:
     if not lo <= a.mtow_kg <= hi:
         refuse("aircraft.mtow_kg", f"{a.mtow_kg:.6g} kg is outside {lo:g} .. {hi:g} kg (a "
                "transport's maximum take-off mass)", _unit_hint(a.mtow_kg, lambda v: lo <= v <= hi,
-               [("lb", lambda v: v * 0.45359237, "kg"), ("t", lambda v: v * 1000, "kg")]))
+                                                                _KG_UNITS))
     if a.mzfw_kg is not None and not 0.4 * a.mtow_kg <= a.mzfw_kg <= a.mtow_kg:
         refuse("aircraft.mzfw_kg", f"{a.mzfw_kg:.6g} kg is outside 0.4 .. 1 x aircraft.mtow_kg "
                f"({a.mtow_kg:.6g} kg)")
@@ -98,7 +100,7 @@ def check_case(case: Case) -> list[str]:
                                               lambda v: lo <= a.mtow_kg / v <= hi,
                                               [("ft^2", lambda v: v / SQFT_PER_M2, "m^2")])
                or ("; or is aircraft.mtow_kg in lb?"
-                   if lo <= a.mtow_kg * 0.45359237 / a.wing_area_m2 <= hi else ""))
+                   if lo <= a.mtow_kg * KG_PER_LB / a.wing_area_m2 <= hi else ""))
     lbf_units = [("kN", lambda v: v * 1000 / N_PER_LBF, "lbf"),
                  ("N", lambda v: v / N_PER_LBF, "lbf")]
     lo, hi = ENGINE_THRUST_LBF
@@ -123,9 +125,7 @@ def check_case(case: Case) -> list[str]:
         if not lo <= case.descent_weight_kg <= hi:
             refuse("descent.weight_kg", f"{case.descent_weight_kg:.6g} kg is outside what a "
                    f"{a.name} can weigh ({lo:.6g} kg = {fraction:g} x {floor} .. {hi:.6g} kg)",
-                   _unit_hint(case.descent_weight_kg, lambda v: lo <= v <= hi,
-                              [("lb", lambda v: v * 0.45359237, "kg"),
-                               ("t", lambda v: v * 1000, "kg")]))
+                   _unit_hint(case.descent_weight_kg, lambda v: lo <= v <= hi, _KG_UNITS))
     breaks = e.rating_breaks_ft
     twice = next((b for i, b in enumerate(breaks) if b in breaks[:i]), None)
     if twice is not None:
