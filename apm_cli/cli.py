@@ -88,17 +88,20 @@ ProfileOpt = Annotated[
     typer.Option("--profile", dir_okay=False, help="GA profile: a YAML file, or a bundled "
                  "profile by name (fast, paper, paper-small); overrides the case's."),
 ]
-# Choices are shown as the metavar and checked by the library, whose one-line
-# InputError names the option and what is allowed (a click Choice would print a box).
+
+
+def _choice(name: str, choices, text: str):
+    """Choices shown as the metavar and checked by the library, whose one-line InputError
+    names the option and what is allowed (a click Choice would print a box)."""
+    return typer.Option(name, metavar="<" + "|".join(choices) + ">", help=text)
+
+
 MethodOpt = Annotated[
-    str | None,
-    typer.Option("--method", metavar="<" + "|".join(METHODS) + ">",
-                 help="The method \\[default: the case's method]."),
+    str | None, _choice("--method", METHODS, "The method \\[default: the case's method].")
 ]
 ExecutorOpt = Annotated[
-    str | None,
-    typer.Option("--executor", metavar="<local|dask>",
-                 help="Where GA runs execute \\[default: the profile's]."),
+    str | None, _choice("--executor", ("local", "dask"),
+                        "Where GA runs execute \\[default: the profile's].")
 ]
 SchedulerOpt = Annotated[
     str | None,
@@ -500,9 +503,8 @@ _fit_command("fit-fuel", "fit_fuel",
 
 
 PolarOpt = Annotated[
-    str | None,
-    typer.Option("--polar", metavar="<" + "|".join(POLAR_CHOICES) + ">",
-                 help="The drag polar \\[default: the case's drag.model]."),
+    str | None, _choice("--polar", POLAR_CHOICES,
+                        "The drag polar \\[default: the case's drag.model].")
 ]
 
 
