@@ -14,12 +14,18 @@ identification alone, never from the errors against a table or a held-out scenar
   correlation of the residual along each table (a smooth model error is not n
   independent errors: n / that factor is the effective number of rows); ``DRAWS``
   Gaussian draws per member (fixed seed), clipped to the identification's bounds;
-- the reference engine's Mach shape off the training climb schedule: the climb table
-  holds one Mach number per altitude, so a thrust factor ``1 + a (M - M_climb(h))`` fits
-  it exactly for any ``a``; each draw takes ``a`` uniform in +-``MACH_SHAPE_PER_MACH``;
-- the temperature law (BADA 3's corner and lapse, models/thrust_temperature.py) drawn
-  uniformly over its prior range when no training table is off ISA (it changes only
-  predictions warmer than the corner).
+- the reference engine's Mach shape where the training climbs do not see it: a thrust
+  factor ``1 + a prod_i (M - M_i(h))`` over the training climbs' distinct speed schedules
+  ``M_i(h)``, zero on each of them, so it fits them exactly for any ``a``. One schedule
+  (one Mach per altitude): the slope, ``a`` uniform in +-``MACH_SHAPE_PER_MACH``; two
+  (the per-knot Mach slopes fit the slope): the curvature, ``a`` uniform in
+  +-``MACH_CURVATURE_PER_MACH2`` (:func:`bartel_young_curvature_spread`);
+- the temperature law (BADA 3's corner and lapse, models/thrust_temperature.py): without
+  a training table off ISA drawn uniformly over its prior range; with one, drawn from
+  the fitted law's posterior (identify._temperature_fit: its prior and the tables'
+  precision, the latter scaled like the member's covariance), linearised in (corner,
+  thrust ratio at the warmest training day): one warm day fixes that ratio and leaves
+  the corner to the prior, a curved ridge in (corner, lapse).
 
 ``bands.json`` (written by derive-drag next to identification.json) holds every member's
 models; :func:`ensemble` stacks them so that :func:`apm_cli.predict.fly` flies the whole
@@ -46,10 +52,59 @@ EQUAL_FIT = 1.25  # a form alternative's RMS rate misfit / the identified one, a
 # The spread of d ln T / dM at fixed altitude between turbofan types (the lapse with Mach
 # falls with the bypass ratio: about -0.3 .. -0.8 per Mach in climb): +- half its range.
 MACH_SHAPE_PER_MACH = 0.25
+# Two schedules fit the slope; the curvature left: half the spread of (T_B / T_ref)'' / 2 /
+# (T_B / T_ref) over bypass ratios 4..10 (Bartel-Young), its largest over 0-41,000 ft and
+# M0.4-0.8 (bartel_young_curvature_spread(): 0.30 at M0.8 above 30,000 ft).
+MACH_CURVATURE_PER_MACH2 = 0.30
 LAPSE_RANGE = (0.5, 1.5)   # x the case's lapse per K: BADA 3 jets span about this
 CORNER_RANGE_K = 5.0       # +- K about the case's corner
+LAPSE_MAX = 0.05           # identify._temperature_fit's bound on the lapse [1/K]
 QUANTITIES = (("time", "time_pred_min", "min"), ("fuel", "fuel_pred_kg", "kg"),
               ("distance", "distance_pred_nm", "nm"))
+
+
+def bartel_young_thrust_ratio(bpr, mach, pressure_ratio):
+    """T / T_0 of a two-shaft turbofan at Mach and p / p_0: Bartel & Young, "Simplified
+    thrust and fuel consumption models for modern two-shaft turbofan engines", J. Aircraft
+    45(4), 2008 (openap's takeoff thrust implements the same)."""
+    p = np.asarray(pressure_ratio, dtype=float)
+    g0 = 0.0606 * bpr + 0.6337
+    a = -0.4327 * p ** 2 + 1.3855 * p + 0.0472
+    z = 0.9106 * p ** 3 - 1.7736 * p ** 2 + 1.8697 * p
+    x = 0.1377 * p ** 3 - 0.4374 * p ** 2 + 1.3003 * p
+    return (a - 0.377 * (1 + bpr) / np.sqrt((1 + 0.82 * bpr) * g0) * z * mach
+            + (0.23 + 0.19 * np.sqrt(bpr)) * x * mach ** 2)
+
+
+def bartel_young_curvature_spread(bprs=(4.0, 10.0), ref_bpr=7.0, altitudes_ft=(0.0, 41000.0),
+                                  machs=(0.4, 0.8)) -> float:
+    """The largest half-range over bypass ratios ``bprs`` of c = R'' / (2 R), R = T_bpr / T_ref
+    the two engines' thrust ratio (d/dM at fixed altitude), over ``altitudes_ft`` and
+    ``machs``: what a factor 1 + c (M - M1)(M - M2) leaves when the slope is fitted."""
+    from . import atmosphere as isa
+
+    bprs = np.linspace(*bprs, 13)
+    machs = np.linspace(*machs, 9)
+    h = np.arange(altitudes_ft[0], altitudes_ft[1] + 1.0, 1000.0)
+    p = isa.pressure_pa(isa.ft_to_m(h))[:, None] / isa.pressure_pa(0.0)
+    e = 1e-3
+
+    def ratio(b, m):
+        return bartel_young_thrust_ratio(b, m, p) / bartel_young_thrust_ratio(ref_bpr, m, p)
+
+    c = np.array([(ratio(b, machs + e) - 2 * ratio(b, machs) + ratio(b, machs - e))
+                  / (2 * e ** 2 * ratio(b, machs)) for b in bprs])
+    return float(np.max((c.max(axis=0) - c.min(axis=0)) / 2))
+
+
+def climb_schedules(case) -> list:
+    """The training climbs' distinct speed schedules (the case's first)."""
+    out = [case.climb_schedule]
+    for t in case.data.training:
+        s = t.schedule if t.schedule is not None else case.climb_schedule
+        if t.phase == "climb" and s not in out:
+            out.append(s)
+    return out
 
 
 def structures(settings: identify.Settings) -> list[tuple[str, identify.Settings]]:
@@ -88,16 +143,26 @@ def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
     s2 = float(np.sum(r ** 2) / max(n - k, 1)) * inflation
     scale = p.typical(theta)[free]
     J = p.jacobian(theta)[:, free] * scale  # scaled: C_D0 and c_wave differ by 1e4
-    cov = s2 * np.linalg.pinv(J.T @ J) * np.outer(scale, scale)
+    precision = J[:n].T @ J[:n] / s2
+    s = p.settings
+    if s.idle_prior is not None and s.prior_rate_sigma_ft_min:
+        # the idle prior at its own weight: its precision is 1 / sigma_f^2, as stated. The
+        # Mach slopes' ridge rows (after it) are left out: a regulariser whose strength
+        # cross-validation chose for the point fit, not information about the slopes.
+        jp = J[n:n + p.n_idle]
+        precision += jp.T @ jp / s.prior_rate_sigma_ft_min ** 2
+    cov = np.linalg.pinv(precision) * np.outer(scale, scale)
     names = [nm for nm, f in zip(p.names, free, strict=True) if f]
     return free, cov, {"n": n, "free": names, "residual_lag1_correlation": rho,
                        "variance_inflation": inflation, "residual_sigma_ft_min": float(np.sqrt(s2)),
+                       "mach_ridge_rows": "left out" if p._shrink else "none",
                        "sigma": dict(zip(names, map(float, np.sqrt(np.diag(cov))),
                                          strict=True))}
 
 
 def member_record(p: identify.Problem, theta, label: str, temp,
                   mach_shape: float = 0.0) -> dict:
+    """One member: its models, its temperature law and its Mach shape's coefficient."""
     nk = len(p.knots_ft)
     pol = p.polar(theta)
     return {"label": label,
@@ -110,7 +175,29 @@ def member_record(p: identify.Problem, theta, label: str, temp,
             "idle_altitude_ft": list(p.idle_knots_ft or p.idle_range_ft),
             "idle_values": [float(x) for x in theta[-p.n_idle:]],
             "temperature": {"corner_k": temp[0], "lapse_per_k": temp[1]},
-            "mach_shape_per_mach": mach_shape}
+            "mach_shape": mach_shape}
+
+
+def temperature_draws(law: dict | None, warm_k: float, s2_ft_min2: float, z: np.ndarray):
+    """(corner K, lapse 1/K) per row of the standard normals ``z`` (D, 2): the fitted
+    law's posterior, the tables' precision scaled to the member's residual variance
+    ``s2`` (correlation-inflated, as its covariance) and the prior's as stated,
+    linearised in (corner, thrust ratio at ``warm_k``): along the ridge one warm day
+    leaves, the ratio held within its error and the corner moved."""
+    v = {q["name"]: float(q["value"]) for q in law["parameters"]}
+    c0, l0 = v["corner_k"], v["lapse_per_k"]
+    prior = np.diag(1.0 / np.asarray(law["prior"]["sigma"], dtype=float) ** 2)
+    data = np.asarray(law["data_precision"]) * law["rate_sigma_ft_min"] ** 2 / s2_ft_min2
+    cov = np.linalg.pinv(data + prior)
+    # (corner, lapse) -> (corner, g), g = 1 - lapse (warm_k - corner) (unclipped)
+    a = np.array([[1.0, 0.0], [l0, -(warm_k - c0)]])
+    cg = a @ cov @ a.T
+    d = z @ np.linalg.cholesky(cg + 1e-30 * np.eye(2)).T
+    g = 1.0 - l0 * (warm_k - c0) + d[:, 1]
+    # the corner below the warm day by at least what the lapse bound (identify's) allows
+    corner = np.minimum(c0 + d[:, 0], warm_k - np.maximum(1.0 - g, 0.0) / LAPSE_MAX)
+    lapse = np.clip((1.0 - g) / np.maximum(warm_k - corner, 1e-9), 0.0, LAPSE_MAX)
+    return np.column_stack([corner, lapse])
 
 
 def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
@@ -118,11 +205,12 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     rng = np.random.default_rng(SEED)
     # the law the identification flew: fitted when a table lies above ISA, else the case's
     corner, lapse = problem.settings.temperature
-    warm = any(abs(getattr(t, "isa_deviation_k", 0.0) or 0.0) > 0 for t in case.data.training)
-    # A training climb on another schedule sees the Mach shape: no free draw of it then.
-    mach_seen = any(t.phase == "climb" and t.schedule is not None
-                    and t.schedule != case.climb_schedule for t in case.data.training)
-    shape = 0.0 if mach_seen else MACH_SHAPE_PER_MACH
+    warm_k = max([t.isa_deviation_k or 0.0 for t in case.data.training] or [0.0])
+    law = (point.study or {}).get("temperature")
+    if warm_k > 0 and not (law and "data_precision" in law):
+        law = None  # a fit without fit_case's law study: the law held at its value
+    schedules = climb_schedules(case)
+    shape = MACH_SHAPE_PER_MACH if len(schedules) == 1 else MACH_CURVATURE_PER_MACH2
     rms0 = point.problem.data_rms_ft_min(point.theta)
     members, records, left_out = [], [], []
     for label, s in structures(problem.settings):
@@ -137,23 +225,31 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
         records.append(rec)
         draws = rng.multivariate_normal(np.zeros(int(free.sum())), cov, DRAWS,
                                         method="eigh")
+        if warm_k <= 0:
+            temps = np.column_stack([corner + CORNER_RANGE_K * rng.uniform(-1, 1, DRAWS),
+                                     lapse * rng.uniform(*LAPSE_RANGE, DRAWS)])
+        elif law is None:
+            temps = np.tile([corner, lapse], (DRAWS, 1))
+        else:
+            temps = temperature_draws(law, warm_k, rec["residual_sigma_ft_min"] ** 2,
+                                      rng.standard_normal((DRAWS, 2)))
+        shapes = shape * rng.uniform(-1, 1, DRAWS)
         members.append(member_record(f.problem, f.theta, label, (corner, lapse)))
-        for d in draws:
+        for d, t, a in zip(draws, temps, shapes, strict=True):
             th = f.theta.copy()
             th[free] += d
-            temp = (corner, lapse) if warm else (
-                float(corner + CORNER_RANGE_K * rng.uniform(-1, 1)),
-                float(lapse * rng.uniform(*LAPSE_RANGE)))
-            members.append(member_record(f.problem, np.clip(th, lo, hi), label, temp,
-                                         float(shape * rng.uniform(-1, 1))))
+            members.append(member_record(f.problem, np.clip(th, lo, hi), label,
+                                         (float(t[0]), float(t[1])), float(a)))
     return {"stage": "derive-drag", "construction": __doc__.split("\n\n")[1],
             "percentiles": [5, 95], "draws_per_structure": DRAWS, "seed": SEED,
-            "temperature_law": ("identified by the warm training tables" if warm else
-                                {"corner_k": [corner - CORNER_RANGE_K, corner + CORNER_RANGE_K],
-                                 "lapse_per_k": [lapse * LAPSE_RANGE[0],
-                                                 lapse * LAPSE_RANGE[1]]}),
-            "mach_shape_per_mach": [-shape, shape],
-            "climb_schedule": dataclasses.asdict(case.climb_schedule),
+            "temperature_law": (
+                {"corner_k": [corner - CORNER_RANGE_K, corner + CORNER_RANGE_K],
+                 "lapse_per_k": [lapse * LAPSE_RANGE[0], lapse * LAPSE_RANGE[1]]}
+                if warm_k <= 0 else "held at the fitted law" if law is None else
+                f"the fitted law's posterior, along the ridge of ISA+{warm_k:g}"),
+            "mach_shape": {"schedules": [dataclasses.asdict(x) for x in schedules],
+                           "range": [-shape, shape],
+                           "unit": "per Mach" if len(schedules) == 1 else "per Mach^2"},
             "structures": records, "left_out": left_out, "members": members}
 
 
@@ -168,7 +264,7 @@ class EnsembleThrust:
     base: object
     members: tuple
     repeat: int = 1
-    schedule: object = None  # the training climb's SpeedSchedule (the Mach shape's zero)
+    schedules: tuple = ()  # the training climbs' SpeedSchedules (the Mach shape's zeros)
 
     @property
     def breaks_ft(self):
@@ -178,7 +274,7 @@ class EnsembleThrust:
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
         h_ft = predict.m_to_ft(np.asarray(altitude_m, dtype=float))
         mach = np.asarray(mach, dtype=float)
-        dm = mach - self.schedule.mach_number(altitude_m)
+        dm = np.prod([mach - x.mach_number(altitude_m) for x in self.schedules], axis=0)
         c = [m["thrust_correction"] for m in self.members]
         corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
         dm_ref = mach - np.array([x["mach_ref"] for x in c])[:, None]
@@ -187,7 +283,7 @@ class EnsembleThrust:
             corr += _knot_values(h_ft, [x["knots_ft"] for x in c],
                                  [x.get("mach_values") or [0.0] * len(x["values"])
                                   for x in c]) * dm_ref
-        corr *= 1.0 + np.array([m["mach_shape_per_mach"] for m in self.members])[:, None] * dm
+        corr *= 1.0 + np.array([_shape(m) for m in self.members])[:, None] * dm
         return t * np.repeat(corr, self.repeat, axis=0)
 
     def __getattr__(self, name):
@@ -235,6 +331,10 @@ class EnsembleIdle:
                          self.repeat, axis=0)
 
 
+def _shape(member: dict) -> float:
+    return member.get("mach_shape", member.get("mach_shape_per_mach", 0.0))  # (older builds)
+
+
 def _knot_values(h_ft, knots, values) -> np.ndarray:
     """(M, K): each member's piecewise-linear function (physical.hat_basis; one value:
     constant) at ``h_ft``, the basis computed once per distinct knot set."""
@@ -274,11 +374,13 @@ def ensemble(record: dict, base_thrust, point_polar, wing_area_m2: float,
     base = getattr(base_thrust, "base", base_thrust)
     labels = list(dict.fromkeys(m["label"] for m in ms))[1:]  # the identified form first
     feats = np.column_stack([[m["label"] == lab for m in ms] for lab in labels]
-                            + [[m["mach_shape_per_mach"] for m in ms], temp[:, 1], temp[:, 0]])
+                            + [[_shape(m) for m in ms], temp[:, 1], temp[:, 0]])
     names = (*labels, "reference-engine Mach shape", "temperature lapse", "temperature corner")
     from .schedule import SpeedSchedule
 
-    sched = SpeedSchedule(**record["climb_schedule"])
+    sched = tuple(SpeedSchedule(**x) for x in (record["mach_shape"]["schedules"]
+                                               if "mach_shape" in record
+                                               else [record["climb_schedule"]]))
     return Ensemble(EnsembleThrust(base, ms, repeat, sched), EnsemblePolar(point_polar,
                                                                    np.repeat(coef, repeat, 0)),
                     wing_area_m2, EnsembleIdle(ms, repeat), np.repeat(temp, repeat, 0),

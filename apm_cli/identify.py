@@ -832,6 +832,7 @@ def _temperature_fit(build, settings: Settings, start=None):
                         diff_step=1e-4, xtol=1e-6, ftol=1e-8, max_nfev=40)
     J = res.jac
     cov = np.linalg.pinv(J.T @ J) * rate_sigma ** 2
+    data_precision = J[:-2].T @ J[:-2] / rate_sigma ** 2  # the tables' share (bands.py)
     se = np.sqrt(np.diag(cov))
     best = inner(res.x, settings.idle_grid)
     dts = sorted({r.isa_deviation_k for r in best.problem.rows if r.isa_deviation_k})
@@ -852,6 +853,8 @@ def _temperature_fit(build, settings: Settings, start=None):
                           "se": float(np.sqrt(gr @ cov @ gr))}
                          for d, gi, gr in zip(dts, g, grad, strict=True)],
         "rate_sigma_ft_min": rate_sigma, "status": res.message,
+        # (corner, lapse): the posterior's covariance and the tables' precision in it
+        "covariance": cov.tolist(), "data_precision": data_precision.tolist(),
     }
     return best, study
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import subprocess
 import sys
 import time
@@ -106,10 +108,17 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
     apm = str(Path(sys.executable).parent / "apm")
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                            capture_output=True, text=True).stdout.strip() or "?"
     lines = ["# Prediction bands: cost and calibration (issue 26)", "",
-             "`.venv/bin/python bench/band_bench.py` (best of "
-             f"{a.repeat}; 2-core machine shared with other jobs). Band = the ensemble of "
-             "bands.json flown in one predict.fly call per leg (apm_cli/bands.py).", ""]
+             f"`.venv/bin/python bench/band_bench.py --cases {' '.join(a.cases)}` (best of "
+             f"{a.repeat}), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+             f"{platform.node()} ({os.cpu_count()} cores, shared with other jobs), commit "
+             f"{commit}. Band = the ensemble of bands.json flown in one predict.fly call per "
+             "leg (apm_cli/bands.py). \"descents only\": the case's `data.training` without "
+             "its climbs (a temporary case file outside configs/).", ""]
+    overview = ["| case | coverage | table half-width climb / descent % | scenarios sharp "
+                "| band / point cost, worst |", "|---|---|---|---|---|"]
     cal_rows = []
     for name in a.cases:
         scen = ROOT / "datasets" / name / "offtable" / "scenarios.yaml"
@@ -132,7 +141,8 @@ def main():
                                              ": its training tables are all descents") + ")"
             lines += [f"## {label}", "", "| prediction | point [s] | band [s] | band / point |",
                       "|---|---|---|---|"]
-            for k, (tp, tb) in timings(case, out, scen, a.repeat).items():
+            cost = timings(case, out, scen, a.repeat)
+            for k, (tp, tb) in cost.items():
                 lines.append(f"| {k} | {tp:.3f} | {tb:.3f} | {tb / tp:.2f} |")
             tables = {}
             for phase in ("climb", "descent"):
@@ -141,6 +151,12 @@ def main():
             summ = scenarios.committed_summary(out)
             rec = calibration.record(out, summ, tables)
             cal_rows.append((label, rec))
+            overview.append(
+                f"| {label} | {100 * rec['coverage']:.1f} % of {rec['points']} | "
+                f"{tables['climb']['median_half_width_pct']:.3f} / "
+                f"{tables['descent']['median_half_width_pct']:.3f} | "
+                f"{sum(r['sharp'] for r in rec['per_scenario'])} of {len(rec['per_scenario'])} "
+                f"| {max(tb / tp for tp, tb in cost.values()):.2f} |")
             lines += ["", f"Coverage {100 * rec['coverage']:.1f} % of {rec['points']} "
                       "held-out points (start levels excluded); table re-prediction median "
                       "half-width: " + ", ".join(
@@ -160,6 +176,9 @@ def main():
                 lines += ["", "Without a reference (not in the calibration), median "
                           "half-width: " + "; ".join(nr) + "."]
             lines.append("")
+    lines[5:5] = ["Targets: coverage >= 85 %, table half-width <= 0.3 %, each scenario's "
+                  "median half-width <= 3 x its MAPE + 0.2 %, band cost <= 3 x the point.",
+                  "", *overview, ""]
     (ROOT / "bench" / "band_results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

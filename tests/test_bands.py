@@ -142,30 +142,70 @@ def test_scenario_bands_and_calibration(b, tmp_path):
     assert f"+-{widest:.2g} %" in line and "driven by the " in line
 
 
-def test_a_training_climb_on_another_schedule_fixes_the_mach_shape(b):
-    """With a training climb on another schedule (issue 25's extra climbs) the tables see
-    the Mach shape: no free draw of it; without one, the draws span the stated prior."""
+def test_mach_shape_vanishes_on_every_training_schedule(b):
+    """The Mach-shape factor is what the training climbs cannot see: with one schedule a
+    slope (per Mach), with two (issue 25's extra climbs) a curvature (per Mach^2), zero
+    along each training schedule and not off them."""
     import dataclasses
 
     from apm_cli.config import TrainingTable
     from apm_cli.schedule import SpeedSchedule
 
     ref = store.load_reference_thrust(b.case, b.out)
+    model = predict.ClimbModel.from_stage(b.case, b.out)
 
-    def members(case):
+    def record(case):
         src = identify.case_tables(case)
         problem = identify.case_problem(case, ref, identify.settings_for(case), src[0].table,
                                         src[1].table, src[2:])
-        return bands.build(case, problem, identify.fit(problem))["members"]
+        return bands.build(case, problem, identify.fit(problem))
 
     descents = tuple(t for t in b.case.data.training if t.phase == "descent")
     only_descents = dataclasses.replace(b.case, data=dataclasses.replace(
         b.case.data, training=descents))
-    shapes = [m["mach_shape_per_mach"] for m in members(only_descents)]
-    assert 0 < max(map(abs, shapes)) <= bands.MACH_SHAPE_PER_MACH
     other = SpeedSchedule(250.0, 10000.0, 300.0, 0.78)
     assert other != b.case.climb_schedule
     extra = TrainingTable("climb", b.case.data.climb, other, "data.training[9]")
-    case = dataclasses.replace(only_descents, data=dataclasses.replace(
+    two = dataclasses.replace(only_descents, data=dataclasses.replace(
         only_descents.data, training=(*descents, extra)))
-    assert all(m["mach_shape_per_mach"] == 0.0 for m in members(case))
+    h_m = predict.ft_to_m(np.linspace(2000.0, 37000.0, 30))
+    for case, n, bound in ((only_descents, 1, bands.MACH_SHAPE_PER_MACH),
+                           (two, 2, bands.MACH_CURVATURE_PER_MACH2)):
+        rec = record(case)
+        assert len(rec["mach_shape"]["schedules"]) == n
+        shapes = [m["mach_shape"] for m in rec["members"]]
+        assert 0 < max(map(abs, shapes)) <= bound and rec["mach_shape"]["range"][1] == bound
+        ens = bands.ensemble(rec, model.thrust, model.polar, model.wing_area_m2)
+        flat = dataclasses.replace(ens.thrust, members=tuple(
+            {**m, "mach_shape": 0.0} for m in rec["members"]))
+        for sched in (b.case.climb_schedule, other)[:n]:
+            m = sched.mach_number(h_m)
+            np.testing.assert_allclose(ens.thrust.thrust_n(m, h_m), flat.thrust_n(m, h_m),
+                                       rtol=1e-13)
+        m = SpeedSchedule(250.0, 10000.0, 260.0, 0.70).mach_number(h_m)
+        assert np.ptp(ens.thrust.thrust_n(m, h_m) / flat.thrust_n(m, h_m), axis=0).max() > 1e-4
+
+
+def test_mach_curvature_range_is_the_bartel_young_spread():
+    """MACH_CURVATURE_PER_MACH2 is the stated physics (bands.bartel_young_curvature_spread),
+    and the formula's static sea-level ratio is 1 (their A(p/p0 = 1) = 1)."""
+    assert bands.bartel_young_curvature_spread() == pytest.approx(
+        bands.MACH_CURVATURE_PER_MACH2, abs=0.005)
+    assert bands.bartel_young_thrust_ratio(5.0, 0.0, 1.0) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_warm_table_draws_move_the_corner_along_the_ridge(b):
+    """One warm training day (ISA+20) determines one thrust ratio: the members keep it
+    within its error while the corner (and so the ratio at other temperatures) spreads
+    over what the prior leaves."""
+    from apm_cli.models.thrust_temperature import thrust_temperature_factor
+
+    rec = bands.load(b.out)
+    t = np.array([[m["temperature"]["corner_k"], m["temperature"]["lapse_per_k"]]
+                  for m in rec["members"]])
+    law = store.load_identification(b.out)["temperature_law"]
+    assert "posterior" in rec["temperature_law"]
+    at20 = thrust_temperature_factor(20.0, t[:, 0], t[:, 1])
+    at15 = thrust_temperature_factor(15.0, t[:, 0], t[:, 1])
+    assert np.std(t[:, 0]) > 0.3 * law["parameters"][0]["se"]
+    assert np.std(at20) < 0.1 * np.std(at15)
