@@ -176,7 +176,7 @@ def main():
                 lines += ["", "Without a reference (not in the calibration), median "
                           "half-width: " + "; ".join(nr) + "."]
             lines.append("")
-    lines[5:5] = ["Targets: coverage >= 85 %, table half-width <= 0.3 %, each scenario's "
+    lines[4:4] = ["Targets: coverage >= 85 %, table half-width <= 0.3 %, each scenario's "
                   "median half-width <= 3 x its MAPE + 0.2 %, band cost <= 3 x the point.",
                   "", *overview, ""]
     (ROOT / "bench" / "band_results.md").write_text("\n".join(lines) + "\n")
