@@ -19,7 +19,8 @@ identification alone, never from the errors against a table or a held-out scenar
   ``M_i(h)``, zero on each of them, so it fits them exactly for any ``a``. One schedule
   (one Mach per altitude): the slope, ``a`` uniform in +-``MACH_SHAPE_PER_MACH``; two
   (the per-knot Mach slopes fit the slope): the curvature, ``a`` uniform in
-  +-``MACH_CURVATURE_PER_MACH2`` (:func:`bartel_young_curvature_spread`);
+  +-``MACH_CURVATURE_PER_MACH2`` (:func:`bartel_young_curvature_spread`, the bypass
+  ratio's effect in Bartel & Young's take-off formula);
 - the temperature law (BADA 3's corner and lapse, models/thrust_temperature.py): without
   a training table off ISA drawn uniformly over its prior range; with one, drawn from
   the fitted law's posterior (identify._temperature_fit: its prior and the tables'
@@ -53,8 +54,9 @@ EQUAL_FIT = 1.25  # a form alternative's RMS rate misfit / the identified one, a
 # falls with the bypass ratio: about -0.3 .. -0.8 per Mach in climb): +- half its range.
 MACH_SHAPE_PER_MACH = 0.25
 # Two schedules fit the slope; the curvature left: half the spread of (T_B / T_ref)'' / 2 /
-# (T_B / T_ref) over bypass ratios 4..10 (Bartel-Young), its largest over 0-41,000 ft and
-# M0.4-0.8 (bartel_young_curvature_spread(): 0.30 at M0.8 above 30,000 ft).
+# (T_B / T_ref) over bypass ratios 4..10 in Bartel-Young's take-off formula (the one with the
+# bypass ratio in its Mach term; extrapolated over the climb), its largest over 0-41,000 ft
+# and M0.4-0.8 (bartel_young_curvature_spread(): 0.30 at M0.8 above 30,000 ft).
 MACH_CURVATURE_PER_MACH2 = 0.30
 LAPSE_RANGE = (0.5, 1.5)   # x the case's lapse per K: BADA 3 jets span about this
 CORNER_RANGE_K = 5.0       # +- K about the case's corner
@@ -64,9 +66,9 @@ QUANTITIES = (("time", "time_pred_min", "min"), ("fuel", "fuel_pred_kg", "kg"),
 
 
 def bartel_young_thrust_ratio(bpr, mach, pressure_ratio):
-    """T / T_0 of a two-shaft turbofan at Mach and p / p_0: Bartel & Young, "Simplified
-    thrust and fuel consumption models for modern two-shaft turbofan engines", J. Aircraft
-    45(4), 2008 (openap's takeoff thrust implements the same)."""
+    """T / T_0 of a two-shaft turbofan at Mach and p / p_0, Bartel & Young's take-off thrust
+    formula ("Simplified thrust and fuel consumption models for modern two-shaft turbofan
+    engines", J. Aircraft 45(4), 2008; openap's Thrust.takeoff)."""
     p = np.asarray(pressure_ratio, dtype=float)
     g0 = 0.0606 * bpr + 0.6337
     a = -0.4327 * p ** 2 + 1.3855 * p + 0.0472

@@ -91,11 +91,12 @@ def test_table_bands_bracket_the_unchanged_point_prediction(b, phase):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 26 not met since issue 25's training climbs (2026-12-20, B737-400): 47 % of the "
-    "445 held-out points inside; the other-schedule climbs (0.13 % and 0.58 % MAPE) and "
-    "ISA+15 (0.13 %) get half-widths of 0.07-0.15 %: the ensemble holds the fitted "
-    "temperature law fixed and draws no Mach shape once a second schedule is trained on, "
-    "and its covariance ignores the Mach smoothing's shrinkage"))
+    "issue 26 not met on B737-400 (bench/band_results.md, 2026-12-25): 64.0 % of the 445 "
+    "held-out points inside (target 85 %); the other-schedule climbs 24 % and 0 % inside "
+    "at +-0.10 / 0.25 % (MAPE 0.13 / 0.58 %): the truth / reference thrust's Mach curvature "
+    "(-0.6..-1.2 per Mach^2) is beyond the Bartel-Young spread the band draws (+-0.30); "
+    "ISA+15 all inside but +-4.4 % against 3 x 0.128 + 0.2 %: one warm table leaves the "
+    "corner to the prior (docs/identification.md, Prediction bands)"))
 def test_scenario_bands_and_calibration(b, tmp_path):
     """Bands on the held-out scenarios, and calibration.json's numbers recounted; the
     issue's targets on this case (measured: bench/band_results.md)."""
