@@ -39,7 +39,6 @@ from .errors import ApmError, InputError
 from .units import NM_M, ft_min_to_m_s, ft_to_m, kt_to_m_s, m_s_to_ft_min, m_to_ft  # noqa: F401
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
-MASS_PASSES = 12  # fixed-point passes of the mass from the fuel model (converges in ~4)
 MASS_TOLERANCE_KG = 1e-6
 
 
@@ -344,28 +343,51 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                  else fuel.descent_kg_s(h_m))
     sign = 1.0 if leg.climb else -1.0
 
+    def models_of(rows):
+        """The state, throttle, polar and fuel terms of these rows (per-row models: bands)."""
+        if rows is None or np.ndim(const.thrust_full_n) != 2:
+            return const, beta, poly, terms
+        st = replace(const, thrust_full_n=const.thrust_full_n[rows])
+        b = beta[rows] if np.ndim(beta) == 2 else beta
+        pl = models.polar.rows(rows).cl_polynomial(const.mach, const.altitude_ft)
+        tm = (fuel.climb_terms(b * st.thrust_full_n, const.mach, h_m)
+              if fuel is not None and leg.climb else terms)
+        return st, b, pl, tm
+
+    def fuel_flow(thrust, rate, tm):
+        if fuel is None:
+            return None
+        return (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
+                else np.broadcast_to(tm, rate.shape))
+
     def evaluate(m, iterations=4, rows=None):
-        st, b, pl, tm = const, beta, poly, terms
-        if rows is not None and np.ndim(const.thrust_full_n) == 2:  # per-row models (bands)
-            st = replace(const, thrust_full_n=const.thrust_full_n[rows])
-            b = beta[rows] if np.ndim(beta) == 2 else beta
-            pl = models.polar.rows(rows).cl_polynomial(const.mach, const.altitude_ft)
-            if fuel is not None and leg.climb:
-                tm = fuel.climb_terms(b * st.thrust_full_n, const.mach, h_m)
-        state = replace(st, mass_kg=m)
-        rate, cl, _, thrust = rates(state, b, models.polar, models.wing_area_m2, sign, pl,
-                                    iterations)
-        ff = None
-        if fuel is not None:
-            ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
-                  else np.broadcast_to(tm, rate.shape))
-        return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff]
+        """Rates from level flight (physics.steady_rate_m_s): the one-pass path."""
+        st, b, pl, tm = models_of(rows)
+        rate, cl, _, thrust = rates(replace(st, mass_kg=m), b, models.polar,
+                                    models.wing_area_m2, sign, pl, iterations)
+        return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
+                fuel_flow(thrust, rate, tm)]
+
+    qs = const.q_pa * models.wing_area_m2
+
+    def step(m, cos_gamma, rows=None):
+        """One iteration of the rate's gamma fixed point (steady_rate_m_s's) from the
+        previous mass pass's cos(gamma), and the next one (as sqrt(1 - sin^2 gamma))."""
+        st, b, pl, tm = models_of(rows)
+        thrust = b * st.thrust_full_n
+        mg = m * isa.G0
+        cl = mg * cos_gamma / qs
+        roc = (thrust - _horner(pl, cl) * qs) * const.tas_m_s / (mg * const.factor)
+        sin_g = np.minimum(np.maximum(roc / const.tas_m_s, -1.0), 1.0)
+        rate = roc if leg.climb else -roc
+        return ([rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
+                 fuel_flow(thrust, rate, tm)], np.sqrt(1.0 - sin_g * sin_g))
 
     start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
     W = mass.shape[0]
     passes, change = np.zeros(W, dtype=int), np.zeros(W)
     if fuel is not None and fuel_mass:
-        out = _mass_loop(evaluate, start, wts, mass, not leg.climb, passes, change)
+        out = _mass_loop(step, start, wts, mass, not leg.climb, passes, change)
     else:
         out = evaluate(mass)
     rate, rate_p, cl, thrust, ff = out
@@ -373,59 +395,86 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                   ff, start, passes, change)
 
 
-COARSE_PASSES, COARSE_ITERATIONS = 2, 2  # the first mass passes: two gamma iterations
+MASS_PASSES = 16  # the mass loop's passes at most (5 measured)
+GAMMA_TOLERANCE = 1e-12  # cos(gamma) change in a converged pass's last gamma iteration
+SLOPE_PASSES = (2, 3)  # the passes whose change from the one before gives the slopes
 
 
-def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
+def _mass_loop(step, start, wts, mass, from_top, passes, change):
     """The fuel model's mass along the path, per weight (row): ``m = m0 - fuel burnt up to
-    each node`` (the node's own burn counted half) to within MASS_TOLERANCE_KG.
+    each node`` (the node's own burn counted half) to within MASS_TOLERANCE_KG, solved
+    together with the rate's gamma fixed point (physics.steady_rate_m_s's).
 
-    Each pass evaluates the rates and fuel flows at the masses and takes the residual of
-    that equation; a weight whose residual is below the tolerance keeps the state it
-    was evaluated at. The next masses: the residual added (a fixed-point pass) on the
-    first pass, then a Newton step of the equation, which is lower triangular in the
-    nodes, with each node's d(burn)/d(mass) from two passes (secant). The first
-    COARSE_PASSES evaluate two gamma iterations (physics.steady_rate_m_s): they only
-    have to bring the masses near, and the slopes are taken between them.
+    Each pass evaluates the rates and fuel flows at the masses (``step``: one gamma
+    iteration from the previous pass's gamma) and takes the residual of the mass
+    equation; a weight whose residual is below the tolerance and whose cos(gamma) changed
+    by less than GAMMA_TOLERANCE in the pass keeps the state it was evaluated at. The
+    next masses: the residual added (a fixed-point pass) on the first pass, then a Newton
+    step of the equation, which is lower triangular in the nodes, with each node's
+    d(burn)/d(mass) from two passes (secant, SLOPE_PASSES); the next gamma moves with the
+    mass by the same passes' d(cos gamma)/d(mass), so that the burn the slopes predict is
+    the one the next pass evaluates (a lagging gamma would cost a pass).
     ``mass`` (W, K), ``passes`` and ``change`` (W,) are updated in place.
     """
-    active = np.arange(mass.shape[0])
-    out = [np.array(x) if x is not None else None for x in evaluate(mass, COARSE_ITERATIONS)]
-    prev = slope = None
-    for k in range(1, MASS_PASSES + COARSE_PASSES + 1):
-        m = mass[active]
-        burn = out[4][active] * _node_dt_s(wts, out[1][active])
-        order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
-        r = order(start[active, None] - (np.cumsum(order(burn), axis=-1) - 0.5 * order(burn)))
+    order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
+    dt_m = ft_to_m(np.asarray(wts, dtype=float))
+    W = mass.shape[0]
+    rows = np.arange(W)  # the weights still iterating
+    m, cos_in = mass.copy(), np.ones(mass.shape)
+    out, prev, slope, sigma = None, None, None, None
+    for k in range(1, MASS_PASSES + 1):
+        x, c_new = step(m, cos_in, None if rows.size == W else rows)
+        if out is None:
+            out = [None if v is None else np.empty(mass.shape) for v in x]
+        rate_p = x[1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            burn = x[4] * dt_m / np.where(rate_p > 0, rate_p, np.nan)
+        ob = order(burn)
+        r = order(start[rows, None] - (np.cumsum(ob, axis=-1) - 0.5 * ob)) - m
         # Past a stall (no time, so no fuel) the masses stay as they were: those levels
         # are not predicted, and NaN rates would spread through integrate().
-        stalled = ~np.isfinite(r)
-        r = np.where(stalled, 0.0, r - m)
+        stalled = np.isnan(r)
+        if stalled.any():
+            r[stalled] = 0.0
         res = np.max(np.abs(r), axis=-1, initial=0.0)
-        fine = k > COARSE_PASSES
-        if fine:
-            change[active] = res
-            passes[active] += 1
-        if prev is not None and k <= COARSE_PASSES:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                slope = (burn - prev[1]) / (m - prev[0])
-            slope = np.where(np.isfinite(slope) & (np.abs(m - prev[0]) > 1e-6), slope, 0.0)
-        step = r
-        if slope is not None:
-            step = order(_newton_step(order(r), order(slope)))
-            step = np.where(np.isfinite(step) & ~stalled, step, r)
-        prev = (m, burn)
-        done = (res < MASS_TOLERANCE_KG) & fine
-        if done.all() or k == MASS_PASSES + COARSE_PASSES:
+        dg = np.abs(c_new - cos_in)
+        gam = np.max(dg, axis=-1, initial=0.0)
+        if np.isnan(gam).any():
+            gam = np.max(np.where(np.isnan(dg), 0.0, dg), axis=-1, initial=0.0)
+        change[rows] = res
+        passes[rows] += 1
+        done = (res < MASS_TOLERANCE_KG) & (gam < GAMMA_TOLERANCE)
+        last = k == MASS_PASSES or done.all()
+        finished = np.ones(rows.size, dtype=bool) if last else done
+        if finished.any():
+            for j, v in enumerate(x):
+                if v is not None:
+                    out[j][rows[finished]] = v[finished]
+            mass[rows[finished]] = m[finished]
+        if last:
             break
+        if k in SLOPE_PASSES:
+            dm_prev = m - prev[0]
+            ok = np.abs(dm_prev) > 1e-6
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = np.where(ok, (burn - prev[1]) / dm_prev, 0.0)
+                sigma = np.where(ok, (c_new - prev[2]) / dm_prev, 0.0)
+            slope[~np.isfinite(slope)] = 0.0
+            sigma[~np.isfinite(sigma)] = 0.0
+        dm = r
+        if slope is not None:
+            dm = order(_newton_step(order(r), order(slope)))
+            bad = ~np.isfinite(dm) | stalled
+            if bad.any():
+                dm[bad] = r[bad]
         keep = ~done
-        active, prev = active[keep], (prev[0][keep], prev[1][keep])
-        slope = None if slope is None else slope[keep]
-        mass[active] = m[keep] + step[keep]
-        iterations = 4 if k >= COARSE_PASSES else COARSE_ITERATIONS
-        for j, x in enumerate(evaluate(mass[active], iterations, active)):
-            if x is not None:
-                out[j][active] = x
+        if not keep.all():
+            rows, m, dm, burn, c_new = rows[keep], m[keep], dm[keep], burn[keep], c_new[keep]
+            slope = None if slope is None else slope[keep]
+            sigma = None if sigma is None else sigma[keep]
+        prev = (m, burn, c_new)
+        m = m + dm
+        cos_in = c_new if sigma is None else c_new + sigma * dm
     return out
 
 
@@ -433,13 +482,15 @@ def _newton_step(r, s):
     """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis: the
     linearised mass equation, as a linear recurrence in its running sum
     (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums."""
-    q = s / (1.0 + 0.5 * s)
+    d = 1.0 + 0.5 * s
+    q = s / d
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
-        p_ex = np.concatenate([np.ones(p.shape[:-1] + (1,)), p[..., :-1]], axis=-1)
-        acc = np.cumsum(q * r / p, axis=-1)
-        run = p_ex * np.concatenate([np.zeros(p.shape[:-1] + (1,)), acc[..., :-1]], axis=-1)
-        return (r - run) / (1.0 + 0.5 * s)
+        run = p * np.cumsum(q * r / p, axis=-1)  # S_{i+1}
+        e = r.copy()
+        e[..., 1:] -= run[..., :-1]
+        e /= d
+        return e
 
 
 def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):

@@ -1,7 +1,8 @@
 """The engine's speed-ups change no number that matters: the vectorised quadrature gives
 the loop's nodes bit for bit (so the paper method's numbers), steady_rate and Horner's rule
 the old bits, the fuel design's reused buffer the old design, and the Newton mass loop
-(predict._mass_loop) the fixed point of the old passes to within its tolerance."""
+(predict._mass_loop, its gamma iterated along with the mass) the fixed point of plain
+passes to within its tolerance."""
 
 from __future__ import annotations
 
@@ -75,16 +76,24 @@ def old_quadrature_nodes(h_out_ft, breaks_ft, step_ft):
     return np.concatenate(nodes), np.concatenate(weights), np.concatenate(segs)
 
 
-def fixed_point_loop(evaluate, start, wts, mass, from_top, passes, change):
-    """The old mass loop: plain fixed-point passes, every one at four gamma iterations."""
-    out = [np.array(x) if x is not None else None for x in evaluate(mass)]
+def fixed_point_loop(step, start, wts, mass, from_top, passes, change):
+    """The old mass loop: plain fixed-point passes, each with the rate's gamma iterated
+    from level flight (eight iterations: converged, where the old four left 2e-10)."""
+
+    def evaluate(m):
+        cos_g = np.ones(m.shape)
+        for _ in range(8):
+            x, cos_g = step(m, cos_g)
+        return [None if v is None else np.array(v) for v in x]
+
+    out = evaluate(mass)
     for _ in range(predict.MASS_PASSES):
         new = start[:, None] - predict.fuel_at_nodes(wts, out[1], out[4], from_top=from_top)
         new = np.where(np.isfinite(new), new, mass)
-        step = np.max(np.abs(new - mass), axis=-1, initial=0.0)
+        step_kg = np.max(np.abs(new - mass), axis=-1, initial=0.0)
         mass[:] = new
-        out = [np.array(x) if x is not None else None for x in evaluate(mass)]
-        if step.max() < predict.MASS_TOLERANCE_KG:
+        out = evaluate(mass)
+        if step_kg.max() < predict.MASS_TOLERANCE_KG:
             break
     return out
 
