@@ -30,7 +30,8 @@ H_MAX = 20_000.0
 
 def _altitude(h_m) -> np.ndarray:
     h = np.asarray(h_m, dtype=float)
-    if np.any(~np.isfinite(h)) or np.any(h < H_MIN) or np.any(h > H_MAX):
+    # NaN fails both comparisons: one pass over h for the min and one for the max.
+    if h.size and not (h.min() >= H_MIN and h.max() <= H_MAX):
         bad = h[~((h >= H_MIN) & (h <= H_MAX))].ravel()[0]
         raise RangeError(
             f"altitude {bad:.1f} m is outside the ISA model's range "

@@ -368,7 +368,8 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
         return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
                 fuel_flow(thrust, rate, tm)]
 
-    qs = const.q_pa * models.wing_area_m2
+    qs = const.q_pa * models.wing_area_m2  # per node: what the mass loop's step reuses
+    v_x, inv_tas = const.tas_m_s / const.factor, 1.0 / const.tas_m_s
 
     def step(m, cos_gamma, rows=None):
         """One iteration of the rate's gamma fixed point (steady_rate_m_s's) from the
@@ -377,11 +378,11 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
         thrust = b * st.thrust_full_n
         mg = m * isa.G0
         cl = mg * cos_gamma / qs
-        roc = (thrust - _horner(pl, cl) * qs) * const.tas_m_s / (mg * const.factor)
-        sin_g = np.minimum(np.maximum(roc / const.tas_m_s, -1.0), 1.0)
+        roc = (thrust - _horner(pl, cl) * qs) * v_x / mg
+        sin_g = roc * inv_tas
         rate = roc if leg.climb else -roc
         return ([rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
-                 fuel_flow(thrust, rate, tm)], np.sqrt(1.0 - sin_g * sin_g))
+                 fuel_flow(thrust, rate, tm)], np.sqrt(np.maximum(1.0 - sin_g * sin_g, 0.0)))
 
     start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
     W = mass.shape[0]
@@ -431,19 +432,21 @@ def _mass_loop(step, start, wts, mass, from_top, passes, change):
             burn = x[4] * dt_m / np.where(rate_p > 0, rate_p, np.nan)
         ob = order(burn)
         r = order(start[rows, None] - (np.cumsum(ob, axis=-1) - 0.5 * ob)) - m
+        res = np.max(np.abs(r), axis=-1, initial=0.0)  # NaN in a row: NaN
         # Past a stall (no time, so no fuel) the masses stay as they were: those levels
         # are not predicted, and NaN rates would spread through integrate().
-        stalled = np.isnan(r)
-        if stalled.any():
+        stalled = None
+        if np.isnan(res).any():
+            stalled = np.isnan(r)
             r[stalled] = 0.0
-        res = np.max(np.abs(r), axis=-1, initial=0.0)
-        dg = np.abs(c_new - cos_in)
-        gam = np.max(dg, axis=-1, initial=0.0)
-        if np.isnan(gam).any():
-            gam = np.max(np.where(np.isnan(dg), 0.0, dg), axis=-1, initial=0.0)
+            res = np.max(np.abs(r), axis=-1, initial=0.0)
         change[rows] = res
         passes[rows] += 1
-        done = (res < MASS_TOLERANCE_KG) & (gam < GAMMA_TOLERANCE)
+        done = res < MASS_TOLERANCE_KG
+        if done.any():  # and gamma converged
+            dg = np.abs(c_new[done] - cos_in[done])
+            gam = np.max(np.where(np.isnan(dg), 0.0, dg), axis=-1, initial=0.0)
+            done[done] = gam < GAMMA_TOLERANCE
         last = k == MASS_PASSES or done.all()
         finished = np.ones(rows.size, dtype=bool) if last else done
         if finished.any():
@@ -461,57 +464,78 @@ def _mass_loop(step, start, wts, mass, from_top, passes, change):
                 sigma = np.where(ok, (c_new - prev[2]) / dm_prev, 0.0)
             slope[~np.isfinite(slope)] = 0.0
             sigma[~np.isfinite(sigma)] = 0.0
+            newton = _NewtonStep(order(slope))
         dm = r
         if slope is not None:
-            dm = order(_newton_step(order(r), order(slope)))
-            bad = ~np.isfinite(dm) | stalled
-            if bad.any():
+            dm = order(newton(order(r)))
+            if not np.isfinite(np.sum(dm)) or stalled is not None:
+                bad = ~np.isfinite(dm) if stalled is None else ~np.isfinite(dm) | stalled
                 dm[bad] = r[bad]
         keep = ~done
         if not keep.all():
             rows, m, dm, burn, c_new = rows[keep], m[keep], dm[keep], burn[keep], c_new[keep]
-            slope = None if slope is None else slope[keep]
-            sigma = None if sigma is None else sigma[keep]
+            if slope is not None:
+                slope, sigma, newton = slope[keep], sigma[keep], newton.rows(keep)
         prev = (m, burn, c_new)
         m = m + dm
         cos_in = c_new if sigma is None else c_new + sigma * dm
     return out
 
 
-def _newton_step(r, s):
-    """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis: the
-    linearised mass equation, as a linear recurrence in its running sum
-    (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums."""
-    d = 1.0 + 0.5 * s
-    q = s / d
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
-        run = p * np.cumsum(q * r / p, axis=-1)  # S_{i+1}
-        e = r.copy()
-        e[..., 1:] -= run[..., :-1]
-        e /= d
+class _NewtonStep:
+    """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis for the
+    slopes s: the linearised mass equation, as a linear recurrence in its running sum
+    (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums;
+    what depends on s alone is formed once per set of slopes."""
+
+    def __init__(self, s, parts=None):
+        if parts is None:
+            d = 1.0 + 0.5 * s
+            q = s / d
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
+                parts = (p, q / p, 1.0 / d)
+        self.p, self.qp, self.inv_d = parts
+
+    def rows(self, keep) -> _NewtonStep:
+        return _NewtonStep(None, tuple(x[keep] for x in (self.p, self.qp, self.inv_d)))
+
+    def __call__(self, r):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            run = self.p * np.cumsum(self.qp * r, axis=-1)  # S_{i+1}
+            e = r.copy()
+            e[..., 1:] -= run[..., :-1]
+            e *= self.inv_d
         return e
 
 
 def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):
     """Times [min], fuel burnt [kg] (None without a fuel model) and still-air distance
     [NM] at the levels (W, L), ascending; a climb's from its first level, a descent's
-    time from its lowest level and its fuel and distance from its top. Per weight (the
-    same sums for one weight or many)."""
+    time from its lowest level and its fuel and distance from its top. The sums of
+    :func:`integrate` and :func:`fuel_and_distance` per weight, bit for bit, for all
+    weights at once (the time's product per row: a matrix product may sum otherwise)."""
     n = np.size(flight.leg.levels_ft)
+    W = flight.rate_m_s.shape[0]
     one_hot = (flight.segs[:, None] == np.arange(n - 1)[None, :]).astype(float)
-    t, f, d = [], [], []
-    for i in range(flight.rate_m_s.shape[0]):
-        t.append(integrate(flight.pressure_rate_m_s[i], flight.weights, flight.segs, n, t0_min,
-                           one_hot))
-        fd = fuel_and_distance(flight.state, flight.rate_m_s[i], flight.weights, flight.segs, n,
-                               None if flight.fuel_flow_kg_s is None else
-                               flight.fuel_flow_kg_s[i], fuel0_kg, distance0_nm,
-                               from_top=not flight.leg.climb,
-                               pressure_rate_m_s=flight.pressure_rate_m_s[i])
-        f.append(fd["fuel_kg"])
-        d.append(fd["distance_nm"])
-    return np.array(t), (None if f[0] is None else np.array(f)), np.array(d)
+    dt_min = flight.weights / m_s_to_ft_min(flight.pressure_rate_m_s)
+    per_seg = np.stack([row @ one_hot for row in dt_min]) if W else np.zeros((0, n - 1))
+    zero = np.zeros((W, 1))
+    t = t0_min + np.concatenate([zero, np.cumsum(per_seg, axis=-1)], axis=-1)
+    dt = _node_dt_s(flight.weights, flight.pressure_rate_m_s)
+    sin_g = np.clip(flight.rate_m_s / flight.state.tas_m_s, -1.0, 1.0)
+    ground = flight.state.tas_m_s * np.sqrt(1.0 - sin_g**2) * dt / NM_M
+    bins = (np.arange(W)[:, None] * (n - 1) + flight.segs).ravel()
+
+    def levels(per_node, start):  # bincount sums each bin in node order, as per weight
+        seg = np.bincount(bins, per_node.ravel(), minlength=W * (n - 1)).reshape(W, n - 1)
+        if not flight.leg.climb:
+            return start + np.concatenate([np.cumsum(seg[:, ::-1], axis=-1)[:, ::-1], zero], -1)
+        return start + np.concatenate([zero, np.cumsum(seg, axis=-1)], axis=-1)
+
+    fuel = (None if flight.fuel_flow_kg_s is None else
+            levels(np.asarray(flight.fuel_flow_kg_s, dtype=float) * dt, fuel0_kg))
+    return t, fuel, levels(ground, distance0_nm)
 
 
 def at_levels(models, leg: Leg, mass_kg):

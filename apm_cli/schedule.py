@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -27,7 +28,7 @@ class SpeedSchedule:
     cas_kt: float
     mach: float
 
-    @property
+    @cached_property  # read at every evaluation of the schedule (frozen: computed once)
     def crossover_altitude_m(self) -> float:
         """Altitude [m] where ``cas_kt`` and ``mach`` give the same TAS."""
         return float(isa.crossover_altitude_m(kt_to_m_s(self.cas_kt), self.mach))
