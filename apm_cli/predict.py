@@ -321,9 +321,10 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
     path starts from (interpolated at the nodes): a table's weight less its fuel burnt,
     or the start mass. The start is the lowest level of a climb, the top of a descent.
     With ``fuel`` (a FuelModel) the fuel flow is evaluated, and with ``fuel_mass`` the
-    mass along the path is the start mass less the fuel burnt up to each node, by
-    fixed-point passes per weight (each: rates at the masses, the fuel to each node, new
-    masses) until the masses change by less than MASS_TOLERANCE_KG.
+    mass along the path is the start mass less the fuel burnt up to each node, by passes
+    per weight (:func:`_mass_loop`: rates at the masses, the fuel to each node, new
+    masses) until the masses change by less than MASS_TOLERANCE_KG. Without it the rates
+    are physics.steady_rate_m_s's from level flight (the paper method's path).
     """
     h_lv = np.asarray(leg.levels_ft, dtype=float)
     nodes, wts, segs = quadrature_nodes(h_lv, leg.breaks_ft, leg.step_ft)
@@ -360,13 +361,12 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
         return (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
                 else np.broadcast_to(tm, rate.shape))
 
-    def evaluate(m, iterations=4, rows=None):
+    def evaluate(m):
         """Rates from level flight (physics.steady_rate_m_s): the one-pass path."""
-        st, b, pl, tm = models_of(rows)
-        rate, cl, _, thrust = rates(replace(st, mass_kg=m), b, models.polar,
-                                    models.wing_area_m2, sign, pl, iterations)
+        rate, cl, _, thrust = rates(replace(const, mass_kg=m), beta, models.polar,
+                                    models.wing_area_m2, sign, poly)
         return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
-                fuel_flow(thrust, rate, tm)]
+                fuel_flow(thrust, rate, terms)]
 
     qs = const.q_pa * models.wing_area_m2  # per node: what the mass loop's step reuses
     v_x, inv_tas = const.tas_m_s / const.factor, 1.0 / const.tas_m_s
@@ -396,8 +396,8 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                   ff, start, passes, change)
 
 
-MASS_PASSES = 16  # the mass loop's passes at most (5 measured)
-GAMMA_TOLERANCE = 1e-12  # cos(gamma) change in a converged pass's last gamma iteration
+MASS_PASSES = 16  # the mass loop's passes at most (5.0 on average, at most 7 measured)
+GAMMA_TOLERANCE = 1e-12  # cos(gamma) change over a converged pass: rates to ~1e-12
 SLOPE_PASSES = (2, 3)  # the passes whose change from the one before gives the slopes
 
 

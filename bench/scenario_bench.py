@@ -4,7 +4,8 @@
                                    [--repeat 3] [--out bench/scenario_results.md]
 
 The models are loaded once from a build folder (``--build``, default
-``build/<case>``; built into a temp folder first when it lacks them, ~10 s).
+``build/<case>``; built into a temp folder first, through fit-fuel, when it lacks them:
+~10-20 s).
 The 100 scenarios span CAS 250..320 kt, Mach 0.70..0.80 and ISA -20..+20 K,
 each with 11 start masses over the climb table's range and 27 levels
 (10,000..36,000 ft). The timed part is the library's
@@ -21,17 +22,19 @@ import argparse
 import datetime as dt
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 from _machine import append_section, cpu_model, report_rows
-from predict_bench import on_a_build
+from predict_bench import NEEDED
 
 from apm_cli import artefacts as art
 from apm_cli import predict
 from apm_cli import scenarios as sc
 from apm_cli.config import load_case
+from apm_cli.run import run_stages
 from apm_cli.schedule import SpeedSchedule
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +66,22 @@ def main(argv=None) -> int:
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--out", type=Path, default=ROOT / "bench" / "scenario_results.md")
     args = p.parse_args(argv)
-    return on_a_build(load_case(args.config), args.build, run, args)
+    return on_a_build(load_case(args.config), args.build, args)
+
+
+def on_a_build(case, build: Path | None, args) -> int:
+    """``run`` on ``build`` (default ``build/<case>``) if it holds the fitted models with
+    the fuel model (the mass along the path is what the engine's mass loop solves), else
+    on a temp build through fit-fuel."""
+    folder = build or ROOT / "build" / case.case
+    if all((folder / n).is_file() for n in (*NEEDED, "fuel.json")):
+        return run(case, folder, str(folder), args)
+    with tempfile.TemporaryDirectory(prefix="apm-bench-") as tmp:
+        started = time.perf_counter()
+        run_stages(case, Path(tmp), until="fit-fuel")
+        note = f"a temp build ({time.perf_counter() - started:.1f} s to fit)"
+        print(note, file=sys.stderr)
+        return run(case, Path(tmp), note, args)
 
 
 def run(case, folder: Path, source: str, args) -> int:
@@ -78,7 +96,8 @@ def run(case, folder: Path, source: str, args) -> int:
     half = sc.predict_scenarios(models, items, step_ft=models.step_ft / 2)
     halving = {k: max(float(np.nanmax(np.abs(a["columns"][k] - b["columns"][k]), initial=0.0))
                       for a, b in zip(results, half, strict=True))
-               for k in ("time_pred_min", "fuel_pred_kg", "distance_pred_nm")}
+               for k in ("time_pred_min", "fuel_pred_kg", "distance_pred_nm")
+               if k in results[0]["columns"]}
     passes = np.concatenate([r["flight"].mass_passes for r in results])
     stops = sum(len(r["stops"]) for r in results)
     rows_out = sum(r["columns"]["time_pred_min"].size for r in results)
@@ -90,12 +109,13 @@ def run(case, folder: Path, source: str, args) -> int:
                       f"({rows_out} rows out; {stops} weights stopped below the top)"),
         ("step", f"{models.step_ft:g} ft, 3-point Gauss-Legendre"),
         ("integration error (step halving)",
-         f"time {halving['time_pred_min']:.1e} min, fuel {halving['fuel_pred_kg']:.1e} kg, "
-         f"distance {halving['distance_pred_nm']:.1e} NM (largest change at "
+         f"time {halving['time_pred_min']:.1e} min, fuel {halving.get('fuel_pred_kg', 0):.1e} "
+         f"kg, distance {halving['distance_pred_nm']:.1e} NM (largest change at "
          f"{models.step_ft / 2:g} ft)"),
-        ("mass passes per weight (full accuracy)",
-         f"{passes.mean():.2f} on average, at most {passes.max()} (after "
-         f"{predict.COARSE_PASSES} cheap ones)"),
+        ("mass passes per weight",
+         f"{passes.mean():.2f} on average, at most {passes.max()} (one polar evaluation "
+         f"each; residual < {predict.MASS_TOLERANCE_KG:g} kg, cos gamma change < "
+         f"{predict.GAMMA_TOLERANCE:g})"),
         ("best of " + str(args.repeat), f"{best:.3f} s wall, {min(cpu):.3f} s CPU"),
         ("median", f"{median:.3f} s wall"),
         ("target", f"<= {TARGET_S} s: {'met' if best <= TARGET_S else 'NOT met'}"),

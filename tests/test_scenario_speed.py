@@ -119,9 +119,9 @@ def test_newton_mass_loop_reaches_the_fixed_point_of_the_old_passes(improved, ph
                                                                      monkeypatch):
     """The bundled off-table scenarios and synthetic ones at ISA -20 / +20 K: times within
     1e-9 min, fuel and masses within 1e-5 kg, distance within 1e-7 NM of the plain
-    fixed-point passes. (At +25 K, beyond the warm training table, the fitted temperature
-    law leaves the heaviest weight near its ceiling at 36,000 ft, where the loop stops at
-    MASS_PASSES with 9.4e-6 kg still changing: left for the engine's next revision.)"""
+    fixed-point passes. (At +25 K, beyond the warm training table, the heaviest weight
+    stops near its ceiling at 35,000 ft; the loop, its gamma moving with the mass,
+    converges there too, in 7 passes, where the one before stopped at its limit.)"""
     models = sc.ApmModels.from_build(improved.case, improved.out, phase)
     assert models.fuel is not None and models.fuel_mass
     items = []
