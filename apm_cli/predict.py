@@ -429,7 +429,10 @@ def _mass_loop(step, start, wts, mass, from_top, passes, change):
             out = [None if v is None else np.empty(mass.shape) for v in x]
         rate_p = x[1]
         with np.errstate(invalid="ignore", divide="ignore"):
-            burn = x[4] * dt_m / np.where(rate_p > 0, rate_p, np.nan)
+            burn = x[4] * dt_m / rate_p
+        stop = ~(rate_p > 0)  # no time (NaN), as _node_dt_s
+        if stop.any():
+            burn[stop] = np.nan
         ob = order(burn)
         r = order(start[rows, None] - (np.cumsum(ob, axis=-1) - 0.5 * ob)) - m
         res = np.max(np.abs(r), axis=-1, initial=0.0)  # NaN in a row: NaN
