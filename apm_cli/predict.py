@@ -39,7 +39,6 @@ from .errors import ApmError, InputError
 from .units import NM_M, ft_min_to_m_s, ft_to_m, kt_to_m_s, m_s_to_ft_min, m_to_ft  # noqa: F401
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(3)
-MASS_PASSES = 12  # fixed-point passes of the mass from the fuel model (converges in ~4)
 MASS_TOLERANCE_KG = 1e-6
 
 
@@ -322,9 +321,10 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
     path starts from (interpolated at the nodes): a table's weight less its fuel burnt,
     or the start mass. The start is the lowest level of a climb, the top of a descent.
     With ``fuel`` (a FuelModel) the fuel flow is evaluated, and with ``fuel_mass`` the
-    mass along the path is the start mass less the fuel burnt up to each node, by
-    fixed-point passes per weight (each: rates at the masses, the fuel to each node, new
-    masses) until the masses change by less than MASS_TOLERANCE_KG.
+    mass along the path is the start mass less the fuel burnt up to each node, by passes
+    per weight (:func:`_mass_loop`: rates at the masses, the fuel to each node, new
+    masses) until the masses change by less than MASS_TOLERANCE_KG. Without it the rates
+    are physics.steady_rate_m_s's from level flight (the paper method's path).
     """
     h_lv = np.asarray(leg.levels_ft, dtype=float)
     nodes, wts, segs = quadrature_nodes(h_lv, leg.breaks_ft, leg.step_ft)
@@ -344,28 +344,51 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                  else fuel.descent_kg_s(h_m))
     sign = 1.0 if leg.climb else -1.0
 
-    def evaluate(m, iterations=4, rows=None):
-        st, b, pl, tm = const, beta, poly, terms
-        if rows is not None and np.ndim(const.thrust_full_n) == 2:  # per-row models (bands)
-            st = replace(const, thrust_full_n=const.thrust_full_n[rows])
-            b = beta[rows] if np.ndim(beta) == 2 else beta
-            pl = models.polar.rows(rows).cl_polynomial(const.mach, const.altitude_ft)
-            if fuel is not None and leg.climb:
-                tm = fuel.climb_terms(b * st.thrust_full_n, const.mach, h_m)
-        state = replace(st, mass_kg=m)
-        rate, cl, _, thrust = rates(state, b, models.polar, models.wing_area_m2, sign, pl,
-                                    iterations)
-        ff = None
-        if fuel is not None:
-            ff = (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
-                  else np.broadcast_to(tm, rate.shape))
-        return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape), ff]
+    def models_of(rows):
+        """The state, throttle, polar and fuel terms of these rows (per-row models: bands)."""
+        if rows is None or np.ndim(const.thrust_full_n) != 2:
+            return const, beta, poly, terms
+        st = replace(const, thrust_full_n=const.thrust_full_n[rows])
+        b = beta[rows] if np.ndim(beta) == 2 else beta
+        pl = models.polar.rows(rows).cl_polynomial(const.mach, const.altitude_ft)
+        tm = (fuel.climb_terms(b * st.thrust_full_n, const.mach, h_m)
+              if fuel is not None and leg.climb else terms)
+        return st, b, pl, tm
+
+    def fuel_flow(thrust, rate, tm):
+        if fuel is None:
+            return None
+        return (fuel.climb_kg_s(thrust, const.mach, h_m, rate, tm) if leg.climb
+                else np.broadcast_to(tm, rate.shape))
+
+    def evaluate(m):
+        """Rates from level flight (physics.steady_rate_m_s): the one-pass path."""
+        rate, cl, _, thrust = rates(replace(const, mass_kg=m), beta, models.polar,
+                                    models.wing_area_m2, sign, poly)
+        return [rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
+                fuel_flow(thrust, rate, terms)]
+
+    qs = const.q_pa * models.wing_area_m2  # per node: what the mass loop's step reuses
+    v_x, inv_tas = const.tas_m_s / const.factor, 1.0 / const.tas_m_s
+
+    def step(m, cos_gamma, rows=None):
+        """One iteration of the rate's gamma fixed point (steady_rate_m_s's) from the
+        previous mass pass's cos(gamma), and the next one (as sqrt(1 - sin^2 gamma))."""
+        st, b, pl, tm = models_of(rows)
+        thrust = b * st.thrust_full_n
+        mg = m * isa.G0
+        cl = mg * cos_gamma / qs
+        roc = (thrust - _horner(pl, cl) * qs) * v_x / mg
+        sin_g = roc * inv_tas
+        rate = roc if leg.climb else -roc
+        return ([rate, rate * ratio, cl, np.broadcast_to(thrust, rate.shape),
+                 fuel_flow(thrust, rate, tm)], np.sqrt(np.maximum(1.0 - sin_g * sin_g, 0.0)))
 
     start = m_lv[:, 0] if leg.climb else m_lv[:, -1]
     W = mass.shape[0]
     passes, change = np.zeros(W, dtype=int), np.zeros(W)
     if fuel is not None and fuel_mass:
-        out = _mass_loop(evaluate, start, wts, mass, not leg.climb, passes, change)
+        out = _mass_loop(step, start, wts, mass, not leg.climb, passes, change)
     else:
         out = evaluate(mass)
     rate, rate_p, cl, thrust, ff = out
@@ -373,94 +396,149 @@ def fly(models, leg: Leg, mass_levels_kg, fuel=None, fuel_mass: bool = False) ->
                   ff, start, passes, change)
 
 
-COARSE_PASSES, COARSE_ITERATIONS = 2, 2  # the first mass passes: two gamma iterations
+MASS_PASSES = 16  # the mass loop's passes at most (5.0 on average, at most 7 measured)
+GAMMA_TOLERANCE = 1e-12  # cos(gamma) change over a converged pass: rates to ~1e-12
+SLOPE_PASSES = (2, 3)  # the passes whose change from the one before gives the slopes
 
 
-def _mass_loop(evaluate, start, wts, mass, from_top, passes, change):
+def _mass_loop(step, start, wts, mass, from_top, passes, change):
     """The fuel model's mass along the path, per weight (row): ``m = m0 - fuel burnt up to
-    each node`` (the node's own burn counted half) to within MASS_TOLERANCE_KG.
+    each node`` (the node's own burn counted half) to within MASS_TOLERANCE_KG, solved
+    together with the rate's gamma fixed point (physics.steady_rate_m_s's).
 
-    Each pass evaluates the rates and fuel flows at the masses and takes the residual of
-    that equation; a weight whose residual is below the tolerance keeps the state it
-    was evaluated at. The next masses: the residual added (a fixed-point pass) on the
-    first pass, then a Newton step of the equation, which is lower triangular in the
-    nodes, with each node's d(burn)/d(mass) from two passes (secant). The first
-    COARSE_PASSES evaluate two gamma iterations (physics.steady_rate_m_s): they only
-    have to bring the masses near, and the slopes are taken between them.
+    Each pass evaluates the rates and fuel flows at the masses (``step``: one gamma
+    iteration from the previous pass's gamma) and takes the residual of the mass
+    equation; a weight whose residual is below the tolerance and whose cos(gamma) changed
+    by less than GAMMA_TOLERANCE in the pass keeps the state it was evaluated at. The
+    next masses: the residual added (a fixed-point pass) on the first pass, then a Newton
+    step of the equation, which is lower triangular in the nodes, with each node's
+    d(burn)/d(mass) from two passes (secant, SLOPE_PASSES); the next gamma moves with the
+    mass by the same passes' d(cos gamma)/d(mass), so that the burn the slopes predict is
+    the one the next pass evaluates (a lagging gamma would cost a pass).
     ``mass`` (W, K), ``passes`` and ``change`` (W,) are updated in place.
     """
-    active = np.arange(mass.shape[0])
-    out = [np.array(x) if x is not None else None for x in evaluate(mass, COARSE_ITERATIONS)]
-    prev = slope = None
-    for k in range(1, MASS_PASSES + COARSE_PASSES + 1):
-        m = mass[active]
-        burn = out[4][active] * _node_dt_s(wts, out[1][active])
-        order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
-        r = order(start[active, None] - (np.cumsum(order(burn), axis=-1) - 0.5 * order(burn)))
+    order = (lambda x: x[..., ::-1]) if from_top else (lambda x: x)
+    dt_m = ft_to_m(np.asarray(wts, dtype=float))
+    W = mass.shape[0]
+    rows = np.arange(W)  # the weights still iterating
+    m, cos_in = mass.copy(), np.ones(mass.shape)
+    out, prev, slope, sigma = None, None, None, None
+    for k in range(1, MASS_PASSES + 1):
+        x, c_new = step(m, cos_in, None if rows.size == W else rows)
+        if out is None:
+            out = [None if v is None else np.empty(mass.shape) for v in x]
+        rate_p = x[1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            burn = x[4] * dt_m / rate_p
+        stop = ~(rate_p > 0)  # no time (NaN), as _node_dt_s
+        if stop.any():
+            burn[stop] = np.nan
+        ob = order(burn)
+        r = order(start[rows, None] - (np.cumsum(ob, axis=-1) - 0.5 * ob)) - m
+        res = np.max(np.abs(r), axis=-1, initial=0.0)  # NaN in a row: NaN
         # Past a stall (no time, so no fuel) the masses stay as they were: those levels
         # are not predicted, and NaN rates would spread through integrate().
-        stalled = ~np.isfinite(r)
-        r = np.where(stalled, 0.0, r - m)
-        res = np.max(np.abs(r), axis=-1, initial=0.0)
-        fine = k > COARSE_PASSES
-        if fine:
-            change[active] = res
-            passes[active] += 1
-        if prev is not None and k <= COARSE_PASSES:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                slope = (burn - prev[1]) / (m - prev[0])
-            slope = np.where(np.isfinite(slope) & (np.abs(m - prev[0]) > 1e-6), slope, 0.0)
-        step = r
-        if slope is not None:
-            step = order(_newton_step(order(r), order(slope)))
-            step = np.where(np.isfinite(step) & ~stalled, step, r)
-        prev = (m, burn)
-        done = (res < MASS_TOLERANCE_KG) & fine
-        if done.all() or k == MASS_PASSES + COARSE_PASSES:
+        stalled = None
+        if np.isnan(res).any():
+            stalled = np.isnan(r)
+            r[stalled] = 0.0
+            res = np.max(np.abs(r), axis=-1, initial=0.0)
+        change[rows] = res
+        passes[rows] += 1
+        done = res < MASS_TOLERANCE_KG
+        if done.any():  # and gamma converged
+            dg = np.abs(c_new[done] - cos_in[done])
+            gam = np.max(np.where(np.isnan(dg), 0.0, dg), axis=-1, initial=0.0)
+            done[done] = gam < GAMMA_TOLERANCE
+        last = k == MASS_PASSES or done.all()
+        finished = np.ones(rows.size, dtype=bool) if last else done
+        if finished.any():
+            for j, v in enumerate(x):
+                if v is not None:
+                    out[j][rows[finished]] = v[finished]
+            mass[rows[finished]] = m[finished]
+        if last:
             break
+        if k in SLOPE_PASSES:
+            dm_prev = m - prev[0]
+            ok = np.abs(dm_prev) > 1e-6
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = np.where(ok, (burn - prev[1]) / dm_prev, 0.0)
+                sigma = np.where(ok, (c_new - prev[2]) / dm_prev, 0.0)
+            slope[~np.isfinite(slope)] = 0.0
+            sigma[~np.isfinite(sigma)] = 0.0
+            newton = _NewtonStep(order(slope))
+        dm = r
+        if slope is not None:
+            dm = order(newton(order(r)))
+            if not np.isfinite(np.sum(dm)) or stalled is not None:
+                bad = ~np.isfinite(dm) if stalled is None else ~np.isfinite(dm) | stalled
+                dm[bad] = r[bad]
         keep = ~done
-        active, prev = active[keep], (prev[0][keep], prev[1][keep])
-        slope = None if slope is None else slope[keep]
-        mass[active] = m[keep] + step[keep]
-        iterations = 4 if k >= COARSE_PASSES else COARSE_ITERATIONS
-        for j, x in enumerate(evaluate(mass[active], iterations, active)):
-            if x is not None:
-                out[j][active] = x
+        if not keep.all():
+            rows, m, dm, burn, c_new = rows[keep], m[keep], dm[keep], burn[keep], c_new[keep]
+            if slope is not None:
+                slope, sigma, newton = slope[keep], sigma[keep], newton.rows(keep)
+        prev = (m, burn, c_new)
+        m = m + dm
+        cos_in = c_new if sigma is None else c_new + sigma * dm
     return out
 
 
-def _newton_step(r, s):
-    """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis: the
-    linearised mass equation, as a linear recurrence in its running sum
-    (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums."""
-    q = s / (1.0 + 0.5 * s)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
-        p_ex = np.concatenate([np.ones(p.shape[:-1] + (1,)), p[..., :-1]], axis=-1)
-        acc = np.cumsum(q * r / p, axis=-1)
-        run = p_ex * np.concatenate([np.zeros(p.shape[:-1] + (1,)), acc[..., :-1]], axis=-1)
-        return (r - run) / (1.0 + 0.5 * s)
+class _NewtonStep:
+    """e solving e_i = r_i - sum_{j<i} s_j e_j - s_i e_i / 2 along the last axis for the
+    slopes s: the linearised mass equation, as a linear recurrence in its running sum
+    (S_{i+1} = (1 - q_i) S_i + q_i r_i, q = s / (1 + s/2)) solved by products and sums;
+    what depends on s alone is formed once per set of slopes."""
+
+    def __init__(self, s, parts=None):
+        if parts is None:
+            d = 1.0 + 0.5 * s
+            q = s / d
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                p = np.cumprod(1.0 - q, axis=-1)  # prod_{j<=i}
+                parts = (p, q / p, 1.0 / d)
+        self.p, self.qp, self.inv_d = parts
+
+    def rows(self, keep) -> _NewtonStep:
+        return _NewtonStep(None, tuple(x[keep] for x in (self.p, self.qp, self.inv_d)))
+
+    def __call__(self, r):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            run = self.p * np.cumsum(self.qp * r, axis=-1)  # S_{i+1}
+            e = r.copy()
+            e[..., 1:] -= run[..., :-1]
+            e *= self.inv_d
+        return e
 
 
 def integrals(flight: Flight, t0_min=0.0, fuel0_kg=0.0, distance0_nm=0.0):
     """Times [min], fuel burnt [kg] (None without a fuel model) and still-air distance
     [NM] at the levels (W, L), ascending; a climb's from its first level, a descent's
-    time from its lowest level and its fuel and distance from its top. Per weight (the
-    same sums for one weight or many)."""
+    time from its lowest level and its fuel and distance from its top. The sums of
+    :func:`integrate` and :func:`fuel_and_distance` per weight, bit for bit, for all
+    weights at once (the time's product per row: a matrix product may sum otherwise)."""
     n = np.size(flight.leg.levels_ft)
+    W = flight.rate_m_s.shape[0]
     one_hot = (flight.segs[:, None] == np.arange(n - 1)[None, :]).astype(float)
-    t, f, d = [], [], []
-    for i in range(flight.rate_m_s.shape[0]):
-        t.append(integrate(flight.pressure_rate_m_s[i], flight.weights, flight.segs, n, t0_min,
-                           one_hot))
-        fd = fuel_and_distance(flight.state, flight.rate_m_s[i], flight.weights, flight.segs, n,
-                               None if flight.fuel_flow_kg_s is None else
-                               flight.fuel_flow_kg_s[i], fuel0_kg, distance0_nm,
-                               from_top=not flight.leg.climb,
-                               pressure_rate_m_s=flight.pressure_rate_m_s[i])
-        f.append(fd["fuel_kg"])
-        d.append(fd["distance_nm"])
-    return np.array(t), (None if f[0] is None else np.array(f)), np.array(d)
+    dt_min = flight.weights / m_s_to_ft_min(flight.pressure_rate_m_s)
+    per_seg = np.stack([row @ one_hot for row in dt_min]) if W else np.zeros((0, n - 1))
+    zero = np.zeros((W, 1))
+    t = t0_min + np.concatenate([zero, np.cumsum(per_seg, axis=-1)], axis=-1)
+    dt = _node_dt_s(flight.weights, flight.pressure_rate_m_s)
+    sin_g = np.clip(flight.rate_m_s / flight.state.tas_m_s, -1.0, 1.0)
+    ground = flight.state.tas_m_s * np.sqrt(1.0 - sin_g**2) * dt / NM_M
+    bins = (np.arange(W)[:, None] * (n - 1) + flight.segs).ravel()
+
+    def levels(per_node, start):  # bincount sums each bin in node order, as per weight
+        seg = np.bincount(bins, per_node.ravel(), minlength=W * (n - 1)).reshape(W, n - 1)
+        if not flight.leg.climb:
+            return start + np.concatenate([np.cumsum(seg[:, ::-1], axis=-1)[:, ::-1], zero], -1)
+        return start + np.concatenate([zero, np.cumsum(seg, axis=-1)], axis=-1)
+
+    fuel = (None if flight.fuel_flow_kg_s is None else
+            levels(np.asarray(flight.fuel_flow_kg_s, dtype=float) * dt, fuel0_kg))
+    return t, fuel, levels(ground, distance0_nm)
 
 
 def at_levels(models, leg: Leg, mass_kg):
