@@ -121,6 +121,12 @@ class Spec(NamedTuple):
     extra_descents: tuple = ()
     thrust_law: str = "openap"  # "openap" (at the reference rate) | "altitude_only"
     offtable: bool = True  # held-out tables (OFFTABLE) for this case
+    # Issue 25's extra training climbs and held-out set of an aircraft outside the module's
+    # tables (bench/independent_check.py); None: TRAINING_CLIMBS / OFFTABLE / OFFTABLE_ISA
+    # of the folder, as for every bundled case.
+    training_climbs: tuple | None = None  # TRAINING_CLIMBS' entry form
+    offtable_set: tuple | None = None  # an OffTable
+    offtable_isa_weights_kg: tuple | None = None
 
 
 B737 = Spec(
@@ -967,7 +973,7 @@ def _schedule_entry(low, cas, mach, transition_ft):
 
 def _offtable_jobs(sp: Spec) -> list[tuple[str, str, Spec]]:
     """(phase, name, spec) of every held-out table of a case."""
-    off = OFFTABLE[sp.folder]
+    off = OFFTABLE[sp.folder] if sp.offtable_set is None else sp.offtable_set
     jobs = []
     for low, cas, mach in off.climb_schedules:
         jobs.append(("climb", f"climb-{_kcas_mach_key(cas, mach)}",
@@ -1198,7 +1204,8 @@ def generate_training_climbs(sp: Spec, out: Path, say) -> dict:
     base = out / sp.folder
     rec = {}
     oa = OpenAP(sp)  # the case's engine (an altitude-only law is fitted on its own schedule)
-    for tag, low, cas, mach, dt, weights in TRAINING_CLIMBS[sp.folder]:
+    climbs = TRAINING_CLIMBS[sp.folder] if sp.training_climbs is None else sp.training_climbs
+    for tag, low, cas, mach, dt, weights in climbs:
         s = sp._replace(climb_cas_low_kt=low, climb_cas_kt=cas, climb_mach=mach,
                         climb_weights_kg=np.array(weights))
         tab, tru, change = converged_climb(oa, s, dt, tag)
@@ -1219,7 +1226,9 @@ def generate_training_climbs(sp: Spec, out: Path, say) -> dict:
 def generate_offtable_isa(sp: Spec, out: Path, say) -> dict:
     """Held-out ``offtable/climb-isa_plus15.parquet`` and ``climb-isa_minus15.parquet``."""
     changes = {}
-    s = sp._replace(climb_weights_kg=np.array(OFFTABLE_ISA[sp.folder]))
+    weights = (OFFTABLE_ISA[sp.folder] if sp.offtable_isa_weights_kg is None
+               else sp.offtable_isa_weights_kg)
+    s = sp._replace(climb_weights_kg=np.array(weights))
     oa = OpenAP(sp)
     for dt in (15.0, -15.0):
         name = f"climb-{_isa_word(dt)}"
