@@ -255,6 +255,28 @@ def collect(case_path: Path, out: Path, method: str) -> dict:
     return res
 
 
+def diagnosis(case_path: Path, out: Path) -> dict:
+    """Each held-out scenario's time MAPE [%] from the improved build with its thrust or its
+    polar swapped for the truth's (bench/offtable_diagnosis.py): which part limits it."""
+    import offtable_diagnosis as od
+
+    from apm_cli import scenarios as sc
+    from apm_cli import store
+
+    case = load_case(case_path)
+    truth = store.load_truth(case)
+    sfile = Path(case.data.climb).parent / "offtable" / "scenarios.yaml"
+    res = {}
+    for phase in ("climb", "descent"):
+        models = od.variants(case, sc.ApmModels.from_build(case, out, phase), truth, phase)
+        for s in sc.load_scenarios(sfile):
+            if s.phase == phase and s.reference is not None:
+                start = sc._reference(s, np.sort(np.asarray(s.levels_ft, dtype=float)))
+                res[s.name] = {k: sc.time_stats(sc.predict_scenario(m, s, start)["columns"])
+                               ["mape_pct"] for k, m in models.items() if k != "APM"}
+    return res
+
+
 def envelope(sp, scen: dict, case_path: Path) -> str:
     """Where a held-out scenario lies against the training tables: Mach at each level
     (against the lowest and highest trained Mach there), temperature, start weight."""
@@ -308,8 +330,12 @@ def check_aircraft(gen, key: str, work: Path, methods: tuple[str, ...], variant:
                 cases[name], out, method)
     env = {s["scenario"]: envelope(sp, s, cases["with"])
            for s in runs["improved"]["scenarios"]}
+    t0 = time.perf_counter()
+    diag = diagnosis(cases["with"], work / "build" / cases["with"].stem)
+    timing["diagnosis"] = time.perf_counter() - t0
     return {"aircraft": key, "name": sp.name, "engine": sp.engine,
             "case": str(cases["with"]), "timing_s": timing, "runs": runs, "envelope": env,
+            "diagnosis": diag,
             "training_climbs": [list(t[:5]) + [list(t[5])] for t in sp.training_climbs]}
 
 
@@ -339,7 +365,13 @@ def markdown(results: list[dict], argv: list[str], wall: float) -> str:
         "the report's offtable.json. Envelope: against the training tables (primary and "
         "`data.training`): Mach at each table level between the lowest and highest trained "
         "Mach there, dT between the trained ones, start weight inside the table's. `apm` "
-        "flags: the quantities apm_cli.limits says a scenario extrapolates.", ""]
+        "flags: the quantities apm_cli.limits says a scenario extrapolates. Last column: "
+        "the improved build's prediction with its thrust (in descent: idle thrust, throttle "
+        "1), its polar or both replaced by the truth's (bench/offtable_diagnosis.py's "
+        "variants; at an ISA deviation the truth's ISA thrust times the APM's temperature "
+        "law), time MAPE %: "
+        "the part whose swap removes the error is the one that limits it (when the fitted "
+        "thrust and polar make up for each other, swapping one alone makes it worse).", ""]
     for res in results:
         runs = res["runs"]
         labels = list(runs)
@@ -349,8 +381,9 @@ def markdown(results: list[dict], argv: list[str], wall: float) -> str:
                               f"{', '.join(f'{w / 1000:g}' for w in t[5])} t)"
                               for t in res["training_climbs"]) + ".", "",
                   "### Held-out scenarios", "",
-                  "| scenario | envelope | apm flags | " + " | ".join(labels) + " |",
-                  "|---|---|---|" + "---|" * len(labels)]
+                  "| scenario | envelope | apm flags | " + " | ".join(labels)
+                  + " | improved MAPE with the truth's thrust / polar / both |",
+                  "|---|---|---|" + "---|" * (len(labels) + 1)]
         met = {lab: 0 for lab in labels}
         names = [s["scenario"] for s in runs["improved"]["scenarios"]]
         for name in names:
@@ -367,8 +400,11 @@ def markdown(results: list[dict], argv: list[str], wall: float) -> str:
                                            " **missed**: " + ", ".join(miss)))
                 if lab == "improved":
                     flags = ", ".join(row["extrapolated"]) or "-"
+            d = res["diagnosis"].get(name, {})
             lines.append(f"| {name} | {res['envelope'][name]} | {flags} | "
-                         + " | ".join(cells) + " |")
+                         + " | ".join(cells) + " | " + " / ".join(
+                             f"{d.get(k, float('nan')):.3f}"
+                             for k in ("truth thrust", "truth polar", "both truth")) + " |")
         lines += ["", "Scenarios meeting every target: "
                   + "; ".join(f"{lab} {k}/{len(names)}" for lab, k in met.items()) + ".", "",
                   "### In the tables and against the truth", "",
