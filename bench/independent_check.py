@@ -38,6 +38,7 @@ import numpy as np
 import yaml
 from _machine import cpu_model
 from identification import target_misses
+from offtable_diagnosis import variants as truth_variants
 
 from apm_cli import truth as tr
 from apm_cli.config import load_case
@@ -258,8 +259,6 @@ def collect(case_path: Path, out: Path, method: str) -> dict:
 def diagnosis(case_path: Path, out: Path) -> dict:
     """Each held-out scenario's time MAPE [%] from the improved build with its thrust or its
     polar swapped for the truth's (bench/offtable_diagnosis.py): which part limits it."""
-    import offtable_diagnosis as od
-
     from apm_cli import scenarios as sc
     from apm_cli import store
 
@@ -268,7 +267,7 @@ def diagnosis(case_path: Path, out: Path) -> dict:
     sfile = Path(case.data.climb).parent / "offtable" / "scenarios.yaml"
     res = {}
     for phase in ("climb", "descent"):
-        models = od.variants(case, sc.ApmModels.from_build(case, out, phase), truth, phase)
+        models = truth_variants(case, sc.ApmModels.from_build(case, out, phase), truth, phase)
         for s in sc.load_scenarios(sfile):
             if s.phase == phase and s.reference is not None:
                 start = sc._reference(s, np.sort(np.asarray(s.levels_ft, dtype=float)))
