@@ -68,6 +68,7 @@ class Rows:
     key: str = ""  # the case key that names the table: data.climb, data.training[0], ...
     isa_deviation_k: float = 0.0  # the day the table was flown at
     profile: np.ndarray | None = None  # a climb's initial weight per row (one profile each)
+    reference: object = None  # the scaled reference engine (its Mach lapse: mach_form lapse)
 
     @property
     def size(self) -> int:
@@ -105,7 +106,8 @@ def table_rows(phase: str, table: dict, schedule, thrust_model, wing_area_m2: fl
                 thrust_model.thrust_n(mach, h_m, 1.0), rate,
                 physics.lift_coefficient(mass, gamma, q, wing_area_m2), phase != "climb",
                 source, dataclasses.asdict(schedule), key, float(isa_deviation_k),
-                np.asarray(table["weight_kg"], dtype=float) if phase == "climb" else None)
+                np.asarray(table["weight_kg"], dtype=float) if phase == "climb" else None,
+                thrust_model)
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,11 @@ class Settings:
     # shape by ``mach_smoothing`` (None: chosen by leave-one-table-out cross-validation).
     mach_shape: str = "auto"
     mach_smoothing: float | None = None
+    # What each knot's Mach term m_j multiplies: "slope", M - M_ref; "lapse", the reference
+    # engine's log Mach lapse ln(T_ref(M, h) / T_ref(M_ref, h)) (the engine's lapse a power
+    # of the reference's); "cv": the one of the least cross-validated error, chosen by
+    # fit_case (a Problem built with "cv" itself uses "slope").
+    mach_form: str = "cv"
 
 
 @dataclass
@@ -157,7 +164,7 @@ class Problem:
     idle_range_ft: tuple[float, float] = (0.0, 1.0)
     idle_knots_ft: tuple[float, ...] = ()
     names: list[str] = field(default_factory=list)
-    mach_knots: bool = False  # the Mach slope per knot (Settings.mach_shape)
+    mach_knots: bool = False  # a Mach slope per knot (Settings.mach_shape)
 
     def __post_init__(self):
         h = np.concatenate([r.altitude_ft for r in self.rows])
@@ -178,6 +185,8 @@ class Problem:
         self.mach_knots = s.mach_shape == "auto" and len(climbs) > 1
         tag = [f"{k:.0f}ft" + ("+" if k in self.knots_ft[:i] else "")
                for i, k in enumerate(self.knots_ft)]
+        if s.mach_form not in (*MACH_FORMS, "cv"):
+            raise ValueError(f"mach_form {s.mach_form!r}: one of {', '.join(MACH_FORMS)}, cv")
         self.names = ([f"s_{t}" for t in tag] + ([f"m_{t}" for t in tag] if self.mach_knots
                                                  else [])
                       + (["s_mach"] if s.mach_term else [])
@@ -251,7 +260,10 @@ class Problem:
         basis = phys.hat_basis(r.altitude_ft, self.knots_ft)
         thrust_cols = [basis]
         if self.mach_knots:
-            thrust_cols.append(basis * (r.mach - self.mach_ref)[:, None])
+            # x of thrust_correction: M - M_ref, or the reference engine's log Mach lapse
+            x = (phys.lapse_log(r.reference, r.mach, r.altitude_ft, self.mach_ref)
+                 if self.mach_variable == "lapse" else r.mach - self.mach_ref)
+            thrust_cols.append(basis * x[:, None])
         if self.settings.mach_term:
             thrust_cols.append((r.mach - self.mach_ref)[:, None])
         rating = tt.thrust_temperature_factor(r.isa_deviation_k, *self.settings.temperature)
@@ -358,13 +370,23 @@ class Problem:
         nk = len(self.knots_ft)
         return phys.CorrectedThrust(base, tuple(float(k) for k in self.knots_ft),
                                     tuple(float(x) for x in theta[:nk]), self.mach_slope(theta),
-                                    self.mach_ref, self.mach_values(theta))
+                                    self.mach_ref, self.mach_values(theta), self.mach_variable)
+
+    @property
+    def mach_variable(self) -> str:
+        """What the knots' Mach terms multiply (CorrectedThrust.mach_form)."""
+        return "lapse" if self.mach_knots and self.settings.mach_form == "lapse" else "slope"
 
     def correction(self, theta, r: Rows) -> np.ndarray:
         nk = len(self.knots_ft)
+        lapse = (phys.lapse_log(r.reference, r.mach, r.altitude_ft, self.mach_ref)
+                 if self.mach_variable == "lapse" else None)
         return phys.thrust_correction(r.altitude_ft, r.mach, theta[:nk], self.knots_ft,
                                       self.mach_slope(theta), self.mach_ref,
-                                      self.mach_values(theta))
+                                      self.mach_values(theta), lapse)
+
+
+MACH_FORMS = ("slope", "lapse")  # Settings.mach_form, besides "cv"
 
 
 @dataclass
@@ -551,8 +573,8 @@ def record(fit_: Fit, with_study: bool = True) -> dict:
                               "values": [float(x) for x in fit_.theta[:len(p.knots_ft)]],
                               "mach_slope": p.mach_slope(fit_.theta),
                               "mach_ref": p.mach_ref,
-                              **({"mach_values": list(p.mach_values(fit_.theta))}
-                                 if p.mach_knots else {}),
+                              **({"mach_values": list(p.mach_values(fit_.theta)),
+                                  "mach_form": p.mach_variable} if p.mach_knots else {}),
                               "bounds": list(s.correction_bounds)},
         "polar": p.polar(fit_.theta).record(),
         "idle_fraction": fit_.idle_fraction,
@@ -780,12 +802,12 @@ def _folds(p: Problem) -> list[np.ndarray]:
     return out
 
 
-def choose_mach_smoothing(p: Problem, idle) -> tuple[float, list[dict]]:
+def choose_mach_smoothing(p: Problem, idle, grid=None) -> tuple[float, list[dict]]:
     """lambda of the Mach slopes by leave-one-table-out cross-validation: for each lambda
     the linear problem (idle values fixed at ``idle``) fitted without each fold predicts
     its rows; the lambda of the least mean square rate error on the left-out rows."""
     curve = []
-    for lam in (0.0, *SMOOTHING_GRID):
+    for lam in (0.0, *SMOOTHING_GRID) if grid is None else grid:
         q = replace(p, settings=replace(p.settings, mach_smoothing=lam))
         n, sse = q.n_data(), 0.0
         for fold in _folds(q):
@@ -895,20 +917,32 @@ def fit_case(case, reference, settings: Settings, sources: list[TableSource]) ->
     def build(s):
         return case_problem(case, reference, s, sources[0].table, sources[1].table, sources[2:])
 
+    forms = MACH_FORMS if settings.mach_form == "cv" else (settings.mach_form,)
+    settings = replace(settings, mach_form=forms[0])
     p = build(settings)
     study: dict = {}
     warm = any(r.isa_deviation_k > 0 for r in p.rows)
     start = None
-    if p.mach_knots and settings.mach_smoothing is None:
+    if p.mach_knots and (settings.mach_smoothing is None or len(forms) > 1):
         # cross-validated at the law fitted with free slopes (a wrong law's misfit would
-        # swamp it; the warm tables are folds too: they hold the polar at other C_L)
-        first = (_temperature_fit(build, replace(settings, mach_smoothing=0.0))[0] if warm
-                 else fit(p))  # (its problem has the idle prior's rate sigma)
-        lam, curve = choose_mach_smoothing(first.problem, first.idle_values)
-        settings = replace(settings, mach_smoothing=lam)
+        # swamp it; the warm tables are folds too: they hold the polar at other C_L); each
+        # form at its own law and idle values
+        grid = None if settings.mach_smoothing is None else (settings.mach_smoothing,)
+        tried = []
+        for form in forms:
+            s0 = replace(settings, mach_form=form, mach_smoothing=0.0)
+            first = (_temperature_fit(build, s0)[0] if warm
+                     else fit(build(s0)))  # (its problem has the idle prior's rate sigma)
+            lam, curve = choose_mach_smoothing(first.problem, first.idle_values, grid)
+            tried.append((min(c["cv_rms_ft_min"] for c in curve), form, lam, curve, first))
+        _, form, lam, curve, first = min(tried, key=lambda t: t[0])
+        settings = replace(settings, mach_form=form, mach_smoothing=lam)
         start = first.problem.settings.temperature
         study["mach_smoothing"] = {"lambda": lam, "cross_validation": curve,
-                                   "folds": len(_folds(p))}
+                                   "folds": len(_folds(p)), "mach_form": form,
+                                   "forms": [{"mach_form": f, "lambda": la,
+                                              "cv_rms_ft_min": e}
+                                             for e, f, la, _, _ in tried]}
     if warm:
         best, study["temperature"] = _temperature_fit(build, settings, start)
     else:

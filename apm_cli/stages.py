@@ -391,7 +391,8 @@ def identification(case: Case, out: Path, started: float, inputs: list) -> dict:
     fit = identify.fit_case(case, reference, settings, sources)  # + Mach shape, temperature
     fitted = fit.problem.settings  # the law and smoothing fitted, for the table study
     settings = dataclasses.replace(settings, temperature=fitted.temperature,
-                                   mach_smoothing=fitted.mach_smoothing)
+                                   mach_smoothing=fitted.mach_smoothing,
+                                   mach_form=fitted.mach_form)
     record = {"stage": "derive-drag", "model": "joint identification", "method": case.method,
               **identify.record(fit),
               # what each extra table adds (a few fits of ~20 ms; docs/identification.md)

@@ -87,7 +87,8 @@ def load_thrust(case: Case, out: Path):
         c = rec["thrust_correction"]
         return phys.CorrectedThrust(base, tuple(c["knots_ft"]), tuple(c["values"]),
                                     float(c["mach_slope"]), float(c["mach_ref"]),
-                                    tuple(map(float, c.get("mach_values", ()))))
+                                    tuple(map(float, c.get("mach_values", ()))),
+                                    c.get("mach_form", "slope"))
 
 
 def load_identification(out: Path) -> dict:

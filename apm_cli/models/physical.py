@@ -7,8 +7,9 @@ fits instead the parts a real aircraft has, each with a physical form:
 - maximum climb thrust = the scaled reference engine (Eq. 4) x a bounded
   correction ``s(h, M)``, piecewise linear in altitude over a few knots (free to
   step at the engines' rating breaks, where a rating's segments change), with an
-  optional slope in Mach, or a Mach slope per knot when climbs at two schedules
-  determine it;
+  optional slope in Mach, or a Mach term per knot when climbs at two schedules
+  determine it (a slope in M, or a power of the reference engine's own Mach lapse:
+  :func:`lapse_log`);
 - a parabolic polar ``C_D = C_D0(M) + k(M) C_L^2 + C_D,wave(M, C_L)`` with
   ``C_D0`` and ``k`` linear in Mach between the data's Mach limits (each
   stored by its two end values, so ``C_D0 >= 0`` and ``k >= 0`` are box
@@ -122,16 +123,30 @@ def band_knots(lo_ft: float, hi_ft: float, n_knots: int, breaks_ft=()) -> tuple[
 
 
 def thrust_correction(altitude_ft, mach, knot_values, knots_ft, mach_slope=0.0,
-                      mach_ref=0.0, mach_values=()):
-    """``s(h, M) = sum_j phi_j(h) (s_j + m_j (M - M_ref)) + s_M (M - M_ref)``: the factor
-    on the scaled reference engine's maximum climb thrust; ``mach_values`` m_j (a Mach
-    slope per knot, so the Mach dependence may change with altitude) or none."""
+                      mach_ref=0.0, mach_values=(), lapse=None):
+    """``s(h, M) = sum_j phi_j(h) (s_j + m_j x) + s_M (M - M_ref)``: the factor on the
+    scaled reference engine's maximum climb thrust; ``mach_values`` m_j (a Mach term per
+    knot, so the Mach dependence may change with altitude) or none. ``x`` is ``M - M_ref``,
+    or with ``lapse`` (:func:`lapse_log` at the same points) the reference engine's own
+    log Mach lapse: the engine's lapse then is the reference's to the power 1 + m / s."""
     phi = hat_basis(altitude_ft, knots_ft)
     dm = np.asarray(mach, dtype=float) - mach_ref
     out = phi @ np.asarray(knot_values, dtype=float) + mach_slope * dm
     if len(mach_values):
-        out = out + (phi @ np.asarray(mach_values, dtype=float)) * dm
+        out = out + (phi @ np.asarray(mach_values, dtype=float)) * (dm if lapse is None
+                                                                    else lapse)
     return out
+
+
+def lapse_log(base, mach, altitude_ft, mach_ref):
+    """``ln(T_ref(M, h) / T_ref(M_ref, h))``: the reference engine's own Mach lapse, the
+    variable of the ``lapse`` Mach form (the engine's lapse a power of the reference's)."""
+    from ..units import ft_to_m
+
+    h_m = ft_to_m(np.asarray(altitude_ft, dtype=float))
+    m = np.asarray(mach, dtype=float)
+    return np.log(base.thrust_n(m, h_m, 1.0, allow_extrapolation=True)
+                  / base.thrust_n(np.full_like(m, mach_ref), h_m, 1.0, allow_extrapolation=True))
 
 
 @dataclass(frozen=True)
@@ -194,14 +209,18 @@ class CorrectedThrust:
     mach_slope: float = 0.0
     mach_ref: float = 0.0
     mach_values: tuple[float, ...] = ()  # m_j of thrust_correction (none: no Mach shape)
+    # what m_j multiplies: "slope" M - M_ref, "lapse" the base's log Mach lapse (lapse_log)
+    mach_form: str = "slope"
 
     @property
     def breaks_ft(self):
         return self.base.breaks_ft
 
     def correction(self, mach, altitude_ft):
+        lapse = (lapse_log(self.base, mach, altitude_ft, self.mach_ref)
+                 if self.mach_form == "lapse" and len(self.mach_values) else None)
         return thrust_correction(altitude_ft, mach, self.knot_values, self.knots_ft,
-                                 self.mach_slope, self.mach_ref, self.mach_values)
+                                 self.mach_slope, self.mach_ref, self.mach_values, lapse)
 
     def thrust_n(self, mach, altitude_m, throttle=1.0, allow_extrapolation=False):
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
