@@ -610,6 +610,33 @@ def fuel_climb_intervals(case: Case, model: predict.ClimbModel, table,
             "dropped": dropped}
 
 
+def training_climb_fuel(case: Case, model: predict.ClimbModel) -> tuple[list[dict], list]:
+    """The interval data of :func:`fuel_climb_intervals` for each ISA climb of
+    ``data.training`` with fuel (``improved``: its extra tables), each on its own schedule,
+    and the tables used. Climbs at an ISA deviation are left out: the fuel form has no
+    temperature term, and a warm day's fuel flow at the same thrust differs."""
+    if not case.uses("joint_identification"):
+        return [], []
+    parts, used = [], []
+    for t in case.data.training:
+        if t.phase != "climb" or t.isa_deviation_k:
+            continue
+        table = art.read_table(t.table, "climb")
+        if "fuel_kg" not in table:
+            continue
+        on = dataclasses.replace(model, velocity=t.schedule, crossover_ft=float(
+            m_to_ft(t.schedule.crossover_altitude_m)))
+        parts.append(fuel_climb_intervals(case, on, table))
+        used.append(t)
+    return parts, used
+
+
+def _merge_intervals(parts: list[dict]) -> dict:
+    return {k: ([x for p in parts for x in p[k]] if k == "dropped" else
+                np.vstack([p[k] for p in parts]) if k == "X" else
+                np.concatenate([p[k] for p in parts])) for k in parts[0]}
+
+
 def fuel_descent_intervals(case: Case, table) -> dict | None:
     """Interval-mean idle fuel flow of the descent table from its weights, or None
     when the table has no ``weight_kg`` or its weights do not change."""
@@ -668,6 +695,9 @@ def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
     n_eng = case.engines.count
     spec = case.model("fuel")
     data = fuel_climb_intervals(case, model, climb)
+    extra, extra_tables = training_climb_fuel(case, model)  # the manual's other ISA climbs
+    if extra:
+        data = _merge_intervals([data, *extra])
     fit = fitting.fit_linear(data["X"], data["y"], fuelm.CLIMB_NAMES, spec, settings, progress,
                              "fuel", default_bounds=fuelm.DEFAULT_BOUNDS)
     h_m = ft_to_m(climb["altitude_ft"])
@@ -686,6 +716,8 @@ def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
                              "weight_kg": _rng(climb["weight_kg"])}),
         "descent": None, "dropped": data["dropped"],
     }
+    if extra_tables:
+        record["climb_tables"] = [str(case.data.climb)] + [str(t.table) for t in extra_tables]
     fits = {"fuel_climb": fit}
     dd = fuel_descent_intervals(case, descent)
     if dd is not None:
@@ -697,8 +729,9 @@ def fit_fuel(case: Case, out: Path, settings, progress=None) -> dict:
         fits["fuel_descent"] = dfit
     record["bound_warnings"] = [w for f in fits.values() for w in f.bound_warnings]
     record["provenance"] = art.provenance(
-        case.path, [case.data.climb, case.data.descent, out / "thrust.json", out / "drag.json",
-                    out / "velocity_climb.json"], started)
+        case.path, [case.data.climb, case.data.descent, *(t.table for t in extra_tables),
+                    out / "thrust.json", out / "drag.json", out / "velocity_climb.json"],
+        started)
     art.write_json(out / "fuel.json", record)
     res = {"phase": np.zeros(data["y"].size), "weight_kg": data["weight_kg"],
            "altitude_mid_ft": data["altitude_mid_ft"], "fuel_flow_kg_s": n_eng * data["y"],

@@ -120,8 +120,10 @@ def _recovers_a_known_model(improved, tmp_path):
     d_weight = 50_000.0 - np.concatenate([np.cumsum(burn[::-1])[::-1], [0.0]])
     art.write_parquet(tmp_path / "climb.parquet", synthetic)
     art.write_parquet(tmp_path / "descent.parquet", {**descent, "weight_kg": d_weight})
+    # (without the case's training climbs, whose fuel the known model did not burn)
     case = dataclasses.replace(case, data=dataclasses.replace(
-        case.data, climb=tmp_path / "climb.parquet", descent=tmp_path / "descent.parquet"))
+        case.data, climb=tmp_path / "climb.parquet", descent=tmp_path / "descent.parquet",
+        training=()))
     summary = stages.fit_fuel(case, out, case.ga_settings(solver="lsq"))
     rec = art.read_json(out / "fuel.json")
     got = np.array([rec["climb"]["coefficients"][n] for n in fuelm.CLIMB_NAMES])
@@ -153,6 +155,11 @@ def test_fuel_json_records_form_bounds_certificate_and_provenance(improved):
     assert "Senzig" in rec["climb"]["source"] and "BADA" in rec["descent"]["source"]
     names = {i["path"].split("/")[-1] for i in rec["provenance"]["inputs"]}
     assert {"climb.parquet", "descent.parquet", "thrust.json", "drag.json"} <= names
+    # the case's other ISA climb schedule with fuel is fitted too; the warm day is not (the
+    # fuel form has no temperature term)
+    tables = [p.split("/")[-1] for p in rec["climb_tables"]]
+    assert tables == ["climb.parquet", "climb-310kcas_m079.parquet"]
+    assert "climb-310kcas_m079.parquet" in names and "climb-isa_plus20.parquet" not in names
 
 
 def test_improved_fuel_and_distance_meet_the_targets(improved):

@@ -30,8 +30,15 @@ from apm_cli.units import ft_to_m, m_s_to_ft_min, m_s_to_kt
 FAST = SpeedSchedule(250.0, 10000.0, 310.0, 0.79)
 
 
+def known_correction(thrust_model, h_ft, mach, mach_values, mach_ref, form="slope"):
+    """The known model's s(h, M): S_TRUE with the Mach terms ``mach_values`` of ``form``."""
+    lapse = (phys.lapse_log(thrust_model, mach, h_ft, mach_ref)
+             if form == "lapse" and len(mach_values) else None)
+    return phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, mach_ref, mach_values, lapse)
+
+
 def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None, mach_values=(),
-               mach_ref=0.0) -> dict:
+               mach_ref=0.0, form="slope") -> dict:
     """The bundled climb's states at ``weights_kg`` flown by the known model at ISA + dt
     with the temperature law ``law`` (corner K, lapse 1/K), straight from the physics of
     apm_cli/isa_deviation.py: the table's rate is the pressure-altitude rate."""
@@ -46,7 +53,7 @@ def warm_climb(case, thrust_model, dt, law, weights_kg, schedule=None, mach_valu
     tas = mach * dev.speed_of_sound_m_s(h_m, dt)
     x = dev.energy_share_factor(tas, dev.schedule_dtas_dhp(schedule, h_m, dt, mach), h_m, dt)
     q = isa.dynamic_pressure_pa(mach, h_m)
-    thrust = (phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, mach_ref, mach_values)
+    thrust = (known_correction(thrust_model, h_ft, mach, mach_values, mach_ref, form)
               * thrust_model.thrust_n(mach, h_m, 1.0) * thrust_temperature_factor(dt, *law))
     rate = steady_rate_m_s(case, thrust, mass, tas, mach, q, x)
     t["roc_ft_min"] = m_s_to_ft_min(rate * dev.temperature_ratio(h_m, dt))
@@ -84,12 +91,12 @@ class Shaped:
     """The reference engine times the known Mach shape's share of the correction (so that
     test_training_tables' descents, which apply S_TRUE, carry the Mach shape too)."""
 
-    def __init__(self, base, mach_values, mach_ref):
-        self.base, self.m, self.ref = base, mach_values, mach_ref
+    def __init__(self, base, mach_values, mach_ref, form="slope"):
+        self.base, self.m, self.ref, self.form = base, mach_values, mach_ref, form
 
     def thrust_n(self, mach, h_m, throttle=1.0):
         h_ft = np.asarray(h_m) / 0.3048
-        full = phys.thrust_correction(h_ft, mach, S_TRUE, KNOTS, 0.0, self.ref, self.m)
+        full = known_correction(self.base, h_ft, mach, self.m, self.ref, self.form)
         return self.base.thrust_n(mach, h_m, throttle) * full / phys.thrust_correction(
             h_ft, mach, S_TRUE, KNOTS)
 
@@ -98,14 +105,16 @@ M_TRUE = (-0.3, -0.1, 0.2, 0.4)  # a Mach shape unlike the reference engine's
 TRUE_LAW = (4.0, 0.009)  # not the case's prior (10 K, 0.006 /K)
 
 
-def tables(case, reference, dts, mach_values=(), mach_ref=0.0, fast=True):
+def tables(case, reference, dts, mach_values=(), mach_ref=0.0, fast=True, form="slope"):
     """The known model's tables: the primary climb and descent, a descent at another
     mass, ISA + dT climbs on the case's schedule and (``fast``) a climb at 310 kt / M0.79,
-    all at three weights, flown with TRUE_LAW and the Mach shape ``mach_values``."""
+    all at three weights, flown with TRUE_LAW and the Mach shape ``mach_values`` (of
+    ``form``)."""
     w = np.unique(art.read_table(case.data.climb, "climb")["weight_kg"])
-    engine = Shaped(reference, mach_values, mach_ref)  # the descents' idle x the same thrust
+    engine = Shaped(reference, mach_values, mach_ref, form)  # the descents' idle x the same
     def climb(dt, sched=None, weights=w):
-        return warm_climb(case, reference, dt, TRUE_LAW, weights, sched, mach_values, mach_ref)
+        return warm_climb(case, reference, dt, TRUE_LAW, weights, sched, mach_values, mach_ref,
+                          form)
     extra = [idf.TableSource("descent", synthetic_descent(case, engine, case.descent_schedule,
                                                           56000.0),
                              case.descent_schedule, "heavy", "data.training[0]")]
@@ -174,8 +183,35 @@ def test_a_second_schedule_determines_the_mach_shape(case, reference):
     assert sm["lambda"] <= 1e-4 and sm["folds"] == 11 + 2 + 3 + 3 + 2
     np.testing.assert_allclose(fit.problem.mach_values(fit.theta), M_TRUE, atol=2e-3)
     np.testing.assert_allclose(fit.theta[:4], S_TRUE, atol=1e-3)
+    assert sm["mach_form"] == "slope"  # the cross-validation's choice of the two forms
     one = build(case, reference, SETTINGS, tables(case, reference, (20.0,), fast=False))
     assert not one.problem.mach_knots and "mach_smoothing" not in one.study
+
+
+def test_the_cross_validation_picks_a_lapse_shape_and_the_prediction_flies_it(case,
+                                                                              reference):
+    """The known engine's Mach lapse a power of the reference's (mach_form lapse, e.g. an
+    engine whose thrust does not depend on Mach): the cross-validation picks that form over
+    the slope, recovers it, and the thrust model the prediction reads flies the same s."""
+    p = idf.case_problem(case, reference, SETTINGS, *tables(case, reference, (), fast=True))
+    srcs = tables(case, reference, (), L_TRUE, p.mach_ref, form="lapse")
+    fit = build(case, reference, SETTINGS, srcs)
+    sm = fit.study["mach_smoothing"]
+    forms = {f["mach_form"]: f["cv_rms_ft_min"] for f in sm["forms"]}
+    assert sm["mach_form"] == "lapse" and forms["lapse"] < 0.5 * forms["slope"]
+    np.testing.assert_allclose(fit.problem.mach_values(fit.theta), L_TRUE, atol=2e-3)
+    rec = idf.record(fit, with_study=False)["thrust_correction"]
+    assert rec["mach_form"] == "lapse"
+    thrust = fit.problem.thrust(fit.theta, reference)
+    r = fit.problem.rows[-1]  # the fast climb
+    np.testing.assert_allclose(thrust.correction(r.mach, r.altitude_ft),
+                               fit.problem.correction(fit.theta, r), rtol=1e-12)
+    np.testing.assert_allclose(thrust.correction(r.mach, r.altitude_ft),
+                               known_correction(reference, r.altitude_ft, r.mach, L_TRUE,
+                                                fit.problem.mach_ref, "lapse"), atol=1e-3)
+
+
+L_TRUE = (-0.6, -0.9, -1.0, -0.8)  # ~ -1: a thrust almost without Mach dependence
 
 
 def test_the_report_says_what_determined_each_parameter(case, reference):
