@@ -16,6 +16,7 @@ openap installed (the ``[datasets]`` extra) also with a second climb schedule in
 Prints Markdown and writes ``bench/identification.md``.
 
     python bench/identification.py [--config configs/b737-400.yaml ...] [--pipeline]
+    python bench/identification.py --forms   # the knots' Mach forms only (issue 25)
 """
 
 from __future__ import annotations
@@ -301,17 +302,48 @@ def pipelines(case, lines: list[str], tmp: Path) -> None:
         print("\n".join(offtable_lines(case, results)), flush=True)
 
 
+def forms(case, lines: list[str]) -> None:
+    """The Mach forms of the knots' Mach terms (issue 25): each form fitted alone (its
+    lambda by the cross-validation), its cross-validated rate RMS, and the parts against
+    the truth; ``cv`` (the default) flies the form of the least cross-validated error."""
+    truth = store.load_truth(case)
+    reference = idf.reference_thrust_model(case)
+    base = idf.settings_for(case)
+    lines += [f"### {case.case}: the knots' Mach form", "",
+              f"| mach_form | lambda | CV rate RMS ft/min | {TRUTH_HEADER} | rate RMS ft/min |",
+              "|---|---|---|---|---|---|---|---|"]
+    for form in (*idf.MACH_FORMS, "cv"):
+        fit, rows = fit_truth(case, truth, reference, dataclasses.replace(base, mach_form=form))
+        sm = fit.study.get("mach_smoothing")
+        if sm is None:
+            lines.append(f"| {form} | - | - (one climb schedule: no Mach terms) | "
+                         f"{fmt_truth(rows)} | {fit.problem.data_rms_ft_min(fit.theta):.2f} |")
+            break
+        cv = min(c["cv_rms_ft_min"] for c in sm["cross_validation"])
+        lines.append(f"| {form}{' -> ' + sm['mach_form'] if form == 'cv' else ''} | "
+                     f"{sm['lambda']:g} | {cv:.2f} | {fmt_truth(rows)} | "
+                     f"{fit.problem.data_rms_ft_min(fit.theta):.2f} |")
+        print(lines[-1], flush=True)
+    lines.append("")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", action="append")
     ap.add_argument("--pipeline", action="store_true", help="also run the whole pipeline")
-    ap.add_argument("--out", default="bench/identification.md")
+    ap.add_argument("--forms", action="store_true",
+                    help="only the Mach forms of the knots' Mach terms (issue 25), into "
+                         "bench/identification-forms.md")
+    ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    args.out = args.out or ("bench/identification-forms.md" if args.forms
+                            else "bench/identification.md")
     configs = args.config or ["configs/b737-400.yaml", "configs/a320.yaml",
                               "configs/b737-alt-thrust.yaml"]
     started = time.perf_counter()
     lines = ["# Identifiability and joint identification", "",
-             f"`python bench/identification.py{' --pipeline' if args.pipeline else ''}`, "
+             f"`python bench/identification.py{' --pipeline' if args.pipeline else ''}"
+             f"{' --forms' if args.forms else ''}`, "
              f"{datetime.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} cores, "
              f"Python {platform.python_version()}. Each case's tables (`data.climb`, "
              "`data.descent` and the extra `data.training` tables); truth from "
@@ -319,9 +351,12 @@ def main() -> None:
              "the model's descent thrust over the truth's maximum climb thrust at the same "
              "(M, h), minus the truth's, x 100.", ""]
     for path in configs:
+        if args.forms:
+            forms(load_case(path), lines)
+            continue
         study(load_case(path), lines)
         print("\n".join(lines), flush=True) if path == configs[-1] else None
-    if args.pipeline:
+    if args.pipeline and not args.forms:
         with tempfile.TemporaryDirectory() as tmp:
             for path in configs:
                 pipelines(load_case(path), lines, Path(tmp))
