@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..units import m_to_ft
+from ..units import ft_to_m, m_to_ft
 
 # Lock's fourth-power law: C_D,wave = 20 (M - M_crit)^4 at unit ``c_wave`` scaling;
 # M_crit from the drag-divergence Mach number by Lock's
@@ -141,8 +141,6 @@ def thrust_correction(altitude_ft, mach, knot_values, knots_ft, mach_slope=0.0,
 def lapse_log(base, mach, altitude_ft, mach_ref):
     """``ln(T_ref(M, h) / T_ref(M_ref, h))``: the reference engine's own Mach lapse, the
     variable of the ``lapse`` Mach form (the engine's lapse a power of the reference's)."""
-    from ..units import ft_to_m
-
     h_m = ft_to_m(np.asarray(altitude_ft, dtype=float))
     m = np.asarray(mach, dtype=float)
     return np.log(base.thrust_n(m, h_m, 1.0, allow_extrapolation=True)
