@@ -14,13 +14,14 @@ identification alone, never from the errors against a table or a held-out scenar
   correlation of the residual along each table (a smooth model error is not n
   independent errors: n / that factor is the effective number of rows); ``DRAWS``
   Gaussian draws per member (fixed seed), clipped to the identification's bounds;
-- the reference engine's Mach shape where the training climbs do not see it: a thrust
-  factor ``1 + a prod_i (M - M_i(h))`` over the training climbs' distinct speed schedules
-  ``M_i(h)``, zero on each of them, so it fits them exactly for any ``a``. One schedule
-  (one Mach per altitude): the slope, ``a`` uniform in +-``MACH_SHAPE_PER_MACH``; two
-  (the per-knot Mach slopes fit the slope): the curvature, ``a`` uniform in
-  +-``MACH_CURVATURE_PER_MACH2`` (:func:`bartel_young_curvature_spread`, the bypass
-  ratio's effect in Bartel & Young's take-off formula);
+- the reference engine's Mach shape where the training tables do not see it: a thrust
+  factor ``1 + a(h) prod_i (M - M_i(h))`` over the training climbs' distinct speed
+  schedules ``M_i(h)`` (in a descent, idle = f x this thrust: the training descents'),
+  zero on each of them, so it fits them exactly for any ``a``. One climb schedule: the
+  slope; two (the per-knot Mach slopes fit the slope): the curvature. ``a(h)`` is drawn
+  in the range of that quantity of Bartel & Young's maximum-climb-thrust model over
+  stated engine parameters, relative to the case's own reference engine
+  (:func:`mach_shape_range`; less the member's fitted slope for a slope);
 - the temperature law (BADA 3's corner and lapse, models/thrust_temperature.py): without
   a training table off ISA drawn uniformly over its prior range; with one, drawn from
   the fitted law's posterior (identify._temperature_fit: its prior and the tables'
@@ -50,14 +51,15 @@ DRAWS = 12          # covariance draws per structural member
 SEED = 2026
 RHO_MAX = 0.95
 EQUAL_FIT = 1.25  # a form alternative's RMS rate misfit / the identified one, at most
-# The spread of d ln T / dM at fixed altitude between turbofan types (the lapse with Mach
-# falls with the bypass ratio: about -0.3 .. -0.8 per Mach in climb): +- half its range.
-MACH_SHAPE_PER_MACH = 0.25
-# Two schedules fit the slope; the curvature left: half the spread of (T_B / T_ref)'' / 2 /
-# (T_B / T_ref) over bypass ratios 4..10 in Bartel-Young's take-off formula (the one with the
-# bypass ratio in its Mach term; extrapolated over the climb), its largest over 0-41,000 ft
-# and M0.4-0.8 (bartel_young_curvature_spread(): 0.30 at M0.8 above 30,000 ft).
-MACH_CURVATURE_PER_MACH2 = 0.30
+# The Mach shape's range: what Bartel & Young's maximum-climb-thrust model (J. Aircraft
+# 45(4), 2008, Eqs. 15-19; :func:`bartel_young_climb_ratio`) gives over these stated ranges,
+# relative to the case's own reference engine (:func:`mach_shape_range`). The bypass ratio
+# does not enter that model's Mach dependence (only its level, through the cruise thrust).
+CLIMB_MODEL_RANGES = {"cruise_mach": (0.72, 0.85),          # transport turbofans' cruise
+                      "cruise_altitude_ft": (30000.0, 41000.0),  # their cruise levels
+                      "roc_ft_min": (1000.0, 4000.0)}       # their Table 3: slow..fast climb
+MACH_MARGIN = 0.10   # the shape's range taken over the schedules' Mach at h +- this
+SHAPE_KNOTS_FT = tuple(float(x) for x in range(0, 42001, 2000))
 LAPSE_RANGE = (0.5, 1.5)   # x the case's lapse per K: BADA 3 jets span about this
 CORNER_RANGE_K = 5.0       # +- K about the case's corner
 LAPSE_MAX = 0.05           # identify._temperature_fit's bound on the lapse [1/K]
@@ -65,38 +67,65 @@ QUANTITIES = (("time", "time_pred_min", "min"), ("fuel", "fuel_pred_kg", "kg"),
               ("distance", "distance_pred_nm", "nm"))
 
 
-def bartel_young_thrust_ratio(bpr, mach, pressure_ratio):
-    """T / T_0 of a two-shaft turbofan at Mach and p / p_0, Bartel & Young's take-off thrust
-    formula ("Simplified thrust and fuel consumption models for modern two-shaft turbofan
-    engines", J. Aircraft 45(4), 2008; openap's Thrust.takeoff)."""
-    p = np.asarray(pressure_ratio, dtype=float)
-    g0 = 0.0606 * bpr + 0.6337
-    a = -0.4327 * p ** 2 + 1.3855 * p + 0.0472
-    z = 0.9106 * p ** 3 - 1.7736 * p ** 2 + 1.8697 * p
-    x = 0.1377 * p ** 3 - 0.4374 * p ** 2 + 1.3003 * p
-    return (a - 0.377 * (1 + bpr) / np.sqrt((1 + 0.82 * bpr) * g0) * z * mach
-            + (0.23 + 0.19 * np.sqrt(bpr)) * x * mach ** 2)
-
-
-def bartel_young_curvature_spread(bprs=(4.0, 10.0), ref_bpr=7.0, altitudes_ft=(0.0, 41000.0),
-                                  machs=(0.4, 0.8)) -> float:
-    """The largest half-range over bypass ratios ``bprs`` of c = R'' / (2 R), R = T_bpr / T_ref
-    the two engines' thrust ratio (d/dM at fixed altitude), over ``altitudes_ft`` and
-    ``machs``: what a factor 1 + c (M - M1)(M - M2) leaves when the slope is fitted."""
+def bartel_young_climb_ratio(mach, h_m, cruise_mach, cruise_altitude_m, roc_ft_min):
+    """F / F_cr, maximum climb thrust over the top-of-climb thrust, of Bartel & Young's
+    climb model ("Simplified thrust and fuel consumption models for modern two-shaft
+    turbofan engines", J. Aircraft 45(4), 2008, Eqs. 15-19, their Tables 2-4 as linear
+    fits, as openap's Thrust.climb): above 30,000 ft d ln(p / p_cr) + (M / M_cr)^-0.11,
+    10,000-30,000 ft (V / V_ref)^-0.1 (p / p_cr)^(n - 0.355 V / V_ref), below a line in p
+    through the 10,000 ft value; V CAS, V_ref the CAS at (M_cr, h_cr)."""
     from . import atmosphere as isa
 
-    bprs = np.linspace(*bprs, 13)
-    machs = np.linspace(*machs, 9)
-    h = np.arange(altitudes_ft[0], altitudes_ft[1] + 1.0, 1000.0)
-    p = isa.pressure_pa(isa.ft_to_m(h))[:, None] / isa.pressure_pa(0.0)
-    e = 1e-3
+    m = np.asarray(mach, dtype=float)
+    h = np.asarray(h_m, dtype=float)
+    p, p_cr, p10 = isa.pressure_pa(h), isa.pressure_pa(cruise_altitude_m), isa.pressure_pa(
+        3048.0)
+    v = isa.mach_to_cas(m, h) / isa.mach_to_cas(cruise_mach, cruise_altitude_m)
+    d = -0.4204 * m / cruise_mach + 1.0824                                  # Table 2
+    seg3 = d * np.log(p / p_cr) + (m / cruise_mach) ** -0.11                # Eqs. 15-16
+    n = 2.667e-05 * roc_ft_min + 0.8633                                     # Table 3
+    a = v ** -0.1                                                           # Eq. 18
+    seg2 = a * (p / p_cr) ** (-0.355 * v + n)                               # Eq. 17
+    mm = -1.2043e-1 * v - 8.8889e-9 * roc_ft_min ** 2 + 2.4444e-5 * roc_ft_min + 4.7379e-1
+    seg1 = mm * (p / p_cr) + (a * (p10 / p_cr) ** (-0.355 * v + n) - mm * p10 / p_cr)  # Eq. 19
+    h_ft = h / 0.3048
+    return np.where(h_ft > 30000.0, seg3, np.where(h_ft > 10000.0, seg2, seg1))
 
-    def ratio(b, m):
-        return bartel_young_thrust_ratio(b, m, p) / bartel_young_thrust_ratio(ref_bpr, m, p)
 
-    c = np.array([(ratio(b, machs + e) - 2 * ratio(b, machs) + ratio(b, machs - e))
-                  / (2 * e ** 2 * ratio(b, machs)) for b in bprs])
-    return float(np.max((c.max(axis=0) - c.min(axis=0)) / 2))
+def mach_shape_quantity(ratio, mach, order: int, e: float = 1e-3):
+    """What the band's Mach factor draws, of a thrust ratio ``ratio(M)`` (to the member's
+    engine): order 1 the slope d ln R / dM, order 2 the curvature R'' / (2 R) (what a
+    factor 1 + c (M - M1)(M - M2) leaves when the slope is fitted)."""
+    r0, rp, rm = ratio(mach), ratio(mach + e), ratio(mach - e)
+    if order == 1:
+        return (np.log(rp) - np.log(rm)) / (2 * e)
+    return (rp - 2 * r0 + rm) / (2 * e ** 2 * r0)
+
+
+def mach_shape_range(reference_thrust_n, zeros, order: int, knots_ft=SHAPE_KNOTS_FT,
+                     ranges=None, points: int = 5):
+    """(lo, hi) at ``knots_ft`` of :func:`mach_shape_quantity` of R = T_BY / T_ref over
+    Bartel-Young climb engines (``ranges``: CLIMB_MODEL_RANGES, ``points`` values each,
+    every combination) and over Mach within MACH_MARGIN of the schedules ``zeros`` at
+    that altitude; T_ref = ``reference_thrust_n(mach, h_m)``, the case's reference engine."""
+    r = ranges or CLIMB_MODEL_RANGES
+    g = np.stack(np.meshgrid(*(np.linspace(*r[k], points) for k in (
+        "cruise_mach", "cruise_altitude_ft", "roc_ft_min")), indexing="ij"), -1).reshape(-1, 3)
+    lo, hi = [], []
+    for h_ft in knots_ft:
+        h = h_ft * 0.3048
+        mz = [float(z.mach_number(np.array(h))) for z in zeros]
+        machs = np.linspace(min(mz) - MACH_MARGIN, max(mz) + MACH_MARGIN, 9)
+        hh = np.full(machs.shape, h)
+
+        def ratio(m, h=h, hh=hh):
+            return bartel_young_climb_ratio(m[None], h, g[:, :1], g[:, 1:2] * 0.3048,
+                                            g[:, 2:]) / reference_thrust_n(m, hh)[None]
+
+        q = mach_shape_quantity(ratio, machs, order)
+        lo.append(float(q.min()))
+        hi.append(float(q.max()))
+    return np.array(lo), np.array(hi)
 
 
 def climb_schedules(case) -> list:
@@ -106,6 +135,45 @@ def climb_schedules(case) -> list:
         s = t.schedule if t.schedule is not None else case.climb_schedule
         if t.phase == "climb" and s not in out:
             out.append(s)
+    return out
+
+
+def descent_schedules(case) -> list:
+    """The training descents' distinct speed schedules (the case's first)."""
+    out = [case.descent_schedule]
+    for t in case.data.training:
+        s = t.schedule if t.schedule is not None else case.descent_schedule
+        if t.phase == "descent" and s not in out:
+            out.append(s)
+    return out
+
+
+def shape_zeros(schedules: list, order: int) -> list:
+    """The Mach factor's zeros: the schedules, the last repeated up to ``order`` (one
+    descent schedule under a curvature: a double zero, the slope being the climbs')."""
+    return list(schedules) + [schedules[-1]] * max(order - len(schedules), 0)
+
+
+def member_slope(member: dict, knots_ft) -> np.ndarray:
+    """d ln(correction) / dM of a member at ``knots_ft``: its fitted Mach slope."""
+    c = member["thrust_correction"]
+    h = np.asarray(knots_ft, dtype=float)
+    v = _knot_values(h, [c["knots_ft"]], [c["values"]])[0]
+    s = c["mach_slope"] + (_knot_values(h, [c["knots_ft"]], [c["mach_values"]])[0]
+                           if c.get("mach_values") else 0.0)
+    return s / v
+
+
+def shape_draw(member: dict, x: float, ranges: dict, order: int) -> dict:
+    """A member's Mach factor coefficient a(h) per phase at the range's knots, for the
+    draw ``x`` in [-1, 1]: lo + (x + 1) / 2 (hi - lo), the same engine in climb and
+    descent; a slope (order 1) less the member's own fitted slope."""
+    k = ranges["altitude_ft"]
+    own = member_slope(member, k) if order == 1 else 0.0
+    out = {"draw": x, "altitude_ft": k}
+    for ph in ("climb", "descent"):
+        lo, hi = (np.asarray(v) for v in ranges[ph])
+        out[ph] = [float(v) for v in lo + (x + 1) / 2 * (hi - lo) - own]
     return out
 
 
@@ -163,7 +231,7 @@ def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
 
 
 def member_record(p: identify.Problem, theta, label: str, temp,
-                  mach_shape: float = 0.0) -> dict:
+                  mach_shape: dict | float = 0.0) -> dict:
     """One member: its models, its temperature law and its Mach shape's coefficient."""
     nk = len(p.knots_ft)
     pol = p.polar(theta)
@@ -211,8 +279,12 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     law = (point.study or {}).get("temperature")
     if warm_k > 0 and not (law and "data_precision" in law):
         law = None  # a fit without fit_case's law study: the law held at its value
-    schedules = climb_schedules(case)
-    shape = MACH_SHAPE_PER_MACH if len(schedules) == 1 else MACH_CURVATURE_PER_MACH2
+    schedules, dsched = climb_schedules(case), descent_schedules(case)
+    order = min(len(schedules), 2)  # one schedule: the slope; two or more: the curvature
+    ref_n = identify.reference_thrust_model(case).thrust_n
+    ranges = {"altitude_ft": list(SHAPE_KNOTS_FT)}
+    for ph, zs in (("climb", schedules), ("descent", dsched)):
+        ranges[ph] = [list(map(float, x)) for x in mach_shape_range(ref_n, zs, order)]
     rms0 = point.problem.data_rms_ft_min(point.theta)
     members, records, left_out = [], [], []
     for label, s in structures(problem.settings):
@@ -235,13 +307,17 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
         else:
             temps = temperature_draws(law, warm_k, rec["residual_sigma_ft_min"] ** 2,
                                       rng.standard_normal((DRAWS, 2)))
-        shapes = shape * rng.uniform(-1, 1, DRAWS)
-        members.append(member_record(f.problem, f.theta, label, (corner, lapse)))
-        for d, t, a in zip(draws, temps, shapes, strict=True):
+        shapes = rng.uniform(-1, 1, DRAWS)
+        first = member_record(f.problem, f.theta, label, (corner, lapse))
+        members.append({**first, "mach_shape": shape_draw(first, 0.0, {
+            **ranges, "climb": [[0.0] * len(SHAPE_KNOTS_FT)] * 2,
+            "descent": [[0.0] * len(SHAPE_KNOTS_FT)] * 2}, 2)})
+        for d, t, x in zip(draws, temps, shapes, strict=True):
             th = f.theta.copy()
             th[free] += d
-            members.append(member_record(f.problem, np.clip(th, lo, hi), label,
-                                         (float(t[0]), float(t[1])), float(a)))
+            m = member_record(f.problem, np.clip(th, lo, hi), label,
+                              (float(t[0]), float(t[1])))
+            members.append({**m, "mach_shape": shape_draw(m, float(x), ranges, order)})
     return {"stage": "derive-drag", "construction": __doc__.split("\n\n")[1],
             "percentiles": [5, 95], "draws_per_structure": DRAWS, "seed": SEED,
             "temperature_law": (
@@ -250,8 +326,12 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
                 if warm_k <= 0 else "held at the fitted law" if law is None else
                 f"the fitted law's posterior, along the ridge of ISA+{warm_k:g}"),
             "mach_shape": {"schedules": [dataclasses.asdict(x) for x in schedules],
-                           "range": [-shape, shape],
-                           "unit": "per Mach" if len(schedules) == 1 else "per Mach^2"},
+                           "descent_schedules": [dataclasses.asdict(x) for x in
+                                                 shape_zeros(dsched, order)],
+                           "order": order, **ranges,
+                           "unit": "per Mach" if order == 1 else "per Mach^2",
+                           "model": {"Bartel-Young climb (Eqs. 15-19)": CLIMB_MODEL_RANGES,
+                                     "mach_margin": MACH_MARGIN}},
             "structures": records, "left_out": left_out, "members": members}
 
 
@@ -267,6 +347,8 @@ class EnsembleThrust:
     members: tuple
     repeat: int = 1
     schedules: tuple = ()  # the training climbs' SpeedSchedules (the Mach shape's zeros)
+    descent_schedules: tuple = ()  # the training descents' (in a descent: the zeros)
+    descent: bool = False  # the leg: idle thrust = f x this, its zeros the descents'
 
     @property
     def breaks_ft(self):
@@ -276,7 +358,9 @@ class EnsembleThrust:
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
         h_ft = predict.m_to_ft(np.asarray(altitude_m, dtype=float))
         mach = np.asarray(mach, dtype=float)
-        dm = np.prod([mach - x.mach_number(altitude_m) for x in self.schedules], axis=0)
+        zeros = self.descent_schedules if self.descent and self.descent_schedules else \
+            self.schedules
+        dm = np.prod([mach - x.mach_number(altitude_m) for x in zeros], axis=0)
         c = [m["thrust_correction"] for m in self.members]
         corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
         dm_ref = mach - np.array([x["mach_ref"] for x in c])[:, None]
@@ -285,7 +369,12 @@ class EnsembleThrust:
             corr += _knot_values(h_ft, [x["knots_ft"] for x in c],
                                  [x.get("mach_values") or [0.0] * len(x["values"])
                                   for x in c]) * dm_ref
-        corr *= 1.0 + np.array([_shape(m) for m in self.members])[:, None] * dm
+        ph = "descent" if self.descent and self.descent_schedules else "climb"
+        sh = [m.get("mach_shape", 0.0) for m in self.members]
+        a = _knot_values(h_ft, [x["altitude_ft"] if isinstance(x, dict) else [0.0] for x in sh],
+                         [x[ph] if isinstance(x, dict) else [_shape(m)]
+                          for x, m in zip(sh, self.members, strict=True)])
+        corr *= 1.0 + a * dm
         return t * np.repeat(corr, self.repeat, axis=0)
 
     def __getattr__(self, name):
@@ -334,7 +423,9 @@ class EnsembleIdle:
 
 
 def _shape(member: dict) -> float:
-    return member.get("mach_shape", member.get("mach_shape_per_mach", 0.0))  # (older builds)
+    """The member's Mach-shape draw in [-1, 1] (older builds: the coefficient itself)."""
+    x = member.get("mach_shape", member.get("mach_shape_per_mach", 0.0))
+    return x["draw"] if isinstance(x, dict) else x
 
 
 def _knot_values(h_ft, knots, values) -> np.ndarray:
@@ -383,7 +474,10 @@ def ensemble(record: dict, base_thrust, point_polar, wing_area_m2: float,
     sched = tuple(SpeedSchedule(**x) for x in (record["mach_shape"]["schedules"]
                                                if "mach_shape" in record
                                                else [record["climb_schedule"]]))
-    return Ensemble(EnsembleThrust(base, ms, repeat, sched), EnsemblePolar(point_polar,
+    dsched = tuple(SpeedSchedule(**x) for x in record.get("mach_shape", {}).get(
+        "descent_schedules", []))
+    return Ensemble(EnsembleThrust(base, ms, repeat, sched, dsched),
+                    EnsemblePolar(point_polar,
                                                                    np.repeat(coef, repeat, 0)),
                     wing_area_m2, EnsembleIdle(ms, repeat), np.repeat(temp, repeat, 0),
                     feats.astype(float), names, len(ms))
@@ -398,6 +492,7 @@ def fly(ens: Ensemble, leg: predict.Leg, mass_levels_kg, fuel=None, fuel_mass=Fa
     m_lv = np.asarray(mass_levels_kg, dtype=float)
     W = m_lv.shape[0]
     leg = replace(leg, throttle=None if leg.climb else ens.throttle)
+    ens = replace(ens, thrust=replace(ens.thrust, descent=not leg.climb))
     if isa_deviation_k:  # each member's temperature law
         leg = replace(leg, thrust_factor=thrust_temperature_factor(
             isa_deviation_k, ens.temperature[:, :1], ens.temperature[:, 1:]))

@@ -144,9 +144,12 @@ def test_scenario_bands_and_calibration(b, tmp_path):
 
 
 def test_mach_shape_vanishes_on_every_training_schedule(b):
-    """The Mach-shape factor is what the training climbs cannot see: with one schedule a
-    slope (per Mach), with two (issue 25's extra climbs) a curvature (per Mach^2), zero
-    along each training schedule and not off them."""
+    """The Mach-shape factor is what the training tables cannot see: with one climb
+    schedule a slope (per Mach), with two (issue 25's extra climbs) a curvature (per
+    Mach^2), zero along each training climb's schedule and not off them; in a descent
+    (idle = f x maximum climb thrust, the product fixed by the descent tables) zero along
+    the training descents' schedules instead. Its coefficient lies in the Bartel-Young
+    range of the record (bands.mach_shape_range)."""
     import dataclasses
 
     from apm_cli.config import TrainingTable
@@ -170,12 +173,16 @@ def test_mach_shape_vanishes_on_every_training_schedule(b):
     two = dataclasses.replace(only_descents, data=dataclasses.replace(
         only_descents.data, training=(*descents, extra)))
     h_m = predict.ft_to_m(np.linspace(2000.0, 37000.0, 30))
-    for case, n, bound in ((only_descents, 1, bands.MACH_SHAPE_PER_MACH),
-                           (two, 2, bands.MACH_CURVATURE_PER_MACH2)):
+    for case, n in ((only_descents, 1), (two, 2)):
         rec = record(case)
-        assert len(rec["mach_shape"]["schedules"]) == n
-        shapes = [m["mach_shape"] for m in rec["members"]]
-        assert 0 < max(map(abs, shapes)) <= bound and rec["mach_shape"]["range"][1] == bound
+        ms = rec["mach_shape"]
+        assert len(ms["schedules"]) == n and ms["order"] == n
+        lo, hi = np.array(ms["climb"])
+        a = np.array([m["mach_shape"]["climb"] for m in rec["members"]])
+        drawn = a.any(axis=1)  # each structure's own fit: no shape, the point's
+        assert drawn.sum() == bands.DRAWS * len(rec["structures"])
+        if n == 2:  # the curvature is drawn as is: within the range
+            assert np.all(a[drawn] >= lo - 1e-12) and np.all(a[drawn] <= hi + 1e-12)
         ens = bands.ensemble(rec, model.thrust, model.polar, model.wing_area_m2)
         flat = dataclasses.replace(ens.thrust, members=tuple(
             {**m, "mach_shape": 0.0} for m in rec["members"]))
@@ -183,16 +190,69 @@ def test_mach_shape_vanishes_on_every_training_schedule(b):
             m = sched.mach_number(h_m)
             np.testing.assert_allclose(ens.thrust.thrust_n(m, h_m), flat.thrust_n(m, h_m),
                                        rtol=1e-13)
+        down = dataclasses.replace(ens.thrust, descent=True)
+        for sched in bands.descent_schedules(case):
+            m = sched.mach_number(h_m)
+            np.testing.assert_allclose(down.thrust_n(m, h_m), flat.thrust_n(m, h_m),
+                                       rtol=1e-13)
         m = SpeedSchedule(250.0, 10000.0, 260.0, 0.70).mach_number(h_m)
         assert np.ptp(ens.thrust.thrust_n(m, h_m) / flat.thrust_n(m, h_m), axis=0).max() > 1e-4
 
 
-def test_mach_curvature_range_is_the_bartel_young_spread():
-    """MACH_CURVATURE_PER_MACH2 is the stated physics (bands.bartel_young_curvature_spread),
-    and the formula's static sea-level ratio is 1 (their A(p/p0 = 1) = 1)."""
-    assert bands.bartel_young_curvature_spread() == pytest.approx(
-        bands.MACH_CURVATURE_PER_MACH2, abs=0.005)
-    assert bands.bartel_young_thrust_ratio(5.0, 0.0, 1.0) == pytest.approx(1.0, abs=1e-9)
+def test_bartel_young_climb_model_by_hand():
+    """bands.bartel_young_climb_ratio against Eqs. 15-19 evaluated by hand, and
+    mach_shape_range / mach_shape_quantity against their definitions."""
+    from apm_cli import atmosphere as isa
+
+    ft = 0.3048
+    # above 30,000 ft at the cruise point: d ln 1 + 1^-0.11 = 1 (Eq. 15)
+    assert bands.bartel_young_climb_ratio(0.78, 37000 * ft, 0.78, 37000 * ft, 2500.0) == \
+        pytest.approx(1.0, abs=1e-12)
+    # 33,000 ft, M0.70, cruise M0.80 at 37,000 ft: (0.875)^-0.11 + (1.0824 - 0.4204 x
+    # 0.875) ln(p33 / p37), p from the ISA (26,201 / 21,663 Pa)
+    p33, p37 = isa.pressure_pa(33000 * ft), isa.pressure_pa(37000 * ft)
+    assert p33 == pytest.approx(26201, rel=2e-3) and p37 == pytest.approx(21663, rel=2e-3)
+    hand = 0.875 ** -0.11 + (1.0824 - 0.4204 * 0.875) * np.log(p33 / p37)
+    assert bands.bartel_young_climb_ratio(0.70, 33000 * ft, 0.80, 37000 * ft, 2500.0) == \
+        pytest.approx(hand, rel=1e-12)
+    # 20,000 ft, M0.60, roc 2500 ft/min (n = 0.93), V / V_ref from the ISA (Eqs. 17-18)
+    v = float(isa.mach_to_cas(0.60, 20000 * ft) / isa.mach_to_cas(0.80, 37000 * ft))
+    assert v == pytest.approx(1.06, abs=0.005)  # 275 kt / 260 kt
+    hand = v ** -0.1 * (isa.pressure_pa(20000 * ft) / p37) ** (0.8633 + 2.667e-5 * 2500
+                                                                  - 0.355 * v)
+    assert bands.bartel_young_climb_ratio(0.60, 20000 * ft, 0.80, 37000 * ft, 2500.0) == \
+        pytest.approx(hand, rel=1e-12)
+    # Eq. 19 passes through Eq. 17's value at 10,000 ft
+    lo = bands.bartel_young_climb_ratio(0.45, 10000 * ft - 1e-6, 0.8, 37000 * ft, 1500.0)
+    hi = bands.bartel_young_climb_ratio(0.45, 10000 * ft + 1e-6, 0.8, 37000 * ft, 1500.0)
+    assert lo == pytest.approx(hi, rel=1e-6)
+
+    # one engine against a reference of exp(0.3 M): the slope is its d ln T / dM - 0.3,
+    # the curvature of R = T e^-0.3M is R'' / 2R, both at a finer step here
+    from apm_cli.schedule import SpeedSchedule
+
+    one = {"cruise_mach": (0.8, 0.8), "cruise_altitude_ft": (37000.0, 37000.0),
+           "roc_ft_min": (2500.0, 2500.0)}
+    sched = SpeedSchedule(250.0, 10000.0, 280.0, 0.74)
+    h = 20000.0
+    m0 = float(sched.mach_number(np.array(h * ft)))
+    ms = np.linspace(m0 - bands.MACH_MARGIN, m0 + bands.MACH_MARGIN, 9)
+
+    def by(m):
+        return bands.bartel_young_climb_ratio(m, h * ft, 0.8, 37000 * ft, 2500.0)
+
+    e = 1e-4
+    slope = (np.log(by(ms + e)) - np.log(by(ms - e))) / (2 * e) - 0.3
+    r = [by(x) * np.exp(-0.3 * x) for x in (ms - e, ms, ms + e)]
+    curv = (r[0] - 2 * r[1] + r[2]) / (2 * e ** 2 * r[1])
+    for order, q in ((1, slope), (2, curv)):
+        lo, hi = bands.mach_shape_range(lambda m, h_m: np.exp(0.3 * m), [sched], order,
+                                        knots_ft=(h,), ranges=one)
+        assert lo[0] == pytest.approx(q.min(), abs=2e-4)
+        assert hi[0] == pytest.approx(q.max(), abs=2e-4)
+    # and the reference engine being a Bartel-Young engine of the range: 0 inside it
+    lo, hi = bands.mach_shape_range(lambda m, h_m: by(m), [sched], 2, knots_ft=(h,))
+    assert lo[0] < 0.0 < hi[0]
 
 
 def test_warm_table_draws_move_the_corner_along_the_ridge(b):
