@@ -213,7 +213,21 @@ def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
     s2 = float(np.sum(r ** 2) / max(n - k, 1)) * inflation
     scale = p.typical(theta)[free]
     J = p.jacobian(theta)[:, free] * scale  # scaled: C_D0 and c_wave differ by 1e4
-    precision = J[:n].T @ J[:n] / s2
+    # the climbs' and the descents' misfit each its own variance (rho and RSS per phase,
+    # the degrees of freedom shared by rows): a form error of one phase (another thrust
+    # family's climbs) says nothing about the precision of the other's (the idle's) rows
+    phase = np.concatenate([[x.phase] * x.size for x in p.rows])
+    w = np.empty(n)
+    by_phase = {}
+    for ph in dict.fromkeys(phase):
+        sel = phase == ph
+        rs, nx = r[sel], nxt & sel[:-1] & sel[1:]
+        rh = float(np.clip(np.sum(r[:-1][nx] * r[1:][nx]) / np.sum(rs ** 2), 0.0, RHO_MAX))
+        v = float(np.sum(rs ** 2) / max(sel.sum() * (1 - k / n), 1)) * (1 + rh) / (1 - rh)
+        w[sel] = 1.0 / v
+        by_phase[str(ph)] = {"residual_lag1_correlation": rh,
+                             "residual_sigma_ft_min": float(np.sqrt(v))}
+    precision = (J[:n] * w[:, None]).T @ J[:n]
     s = p.settings
     if s.idle_prior is not None and s.prior_rate_sigma_ft_min:
         # the idle prior at its own weight: its precision is 1 / sigma_f^2, as stated. The
@@ -225,6 +239,7 @@ def covariance(fit_: identify.Fit) -> tuple[np.ndarray, np.ndarray, dict]:
     names = [nm for nm, f in zip(p.names, free, strict=True) if f]
     return free, cov, {"n": n, "free": names, "residual_lag1_correlation": rho,
                        "variance_inflation": inflation, "residual_sigma_ft_min": float(np.sqrt(s2)),
+                       "by_phase": by_phase,
                        "mach_ridge_rows": "left out" if p._shrink else "none",
                        "sigma": dict(zip(names, map(float, np.sqrt(np.diag(cov))),
                                          strict=True))}

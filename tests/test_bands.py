@@ -43,6 +43,7 @@ def test_ensemble_is_deterministic_and_starts_at_the_identification(b):
     assert all(r["rms_ft_min"] <= bands.EQUAL_FIT * rms0 for r in rec["structures"]
                if not r["label"].startswith(("identified", "idle prior")))
     assert all(r["variance_inflation"] >= 1.0 for r in rec["structures"])
+    assert all(set(r["by_phase"]) == {"climb", "descent"} for r in rec["structures"])
 
 
 def test_identified_member_flies_the_point_prediction(b):
@@ -91,12 +92,10 @@ def test_table_bands_bracket_the_unchanged_point_prediction(b, phase):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 26 not met on B737-400 (bench/band_results.md, 2026-12-25): 64.0 % of the 445 "
-    "held-out points inside (target 85 %); the other-schedule climbs 24 % and 0 % inside "
-    "at +-0.10 / 0.25 % (MAPE 0.13 / 0.58 %): the truth / reference thrust's Mach curvature "
-    "(-0.6..-1.2 per Mach^2) is beyond the Bartel-Young spread the band draws (+-0.30); "
-    "ISA+15 all inside but +-4.4 % against 3 x 0.128 + 0.2 %: one warm table leaves the "
-    "corner to the prior (docs/identification.md, Prediction bands)"))
+    "issue 26 not met on B737-400 (bench/band_results.md, 2026-12-25): coverage met, 92.8 % "
+    "of the 445 held-out points inside (target 85 %), every scenario sharp but ISA+15: all "
+    "inside at +-4.4 % against 3 x 0.128 + 0.2 %: one warm table leaves the corner to the "
+    "prior (docs/identification.md, Prediction bands)"))
 def test_scenario_bands_and_calibration(b, tmp_path):
     """Bands on the held-out scenarios, and calibration.json's numbers recounted; the
     issue's targets on this case (measured: bench/band_results.md)."""
