@@ -164,15 +164,15 @@ def member_slope(member: dict, knots_ft) -> np.ndarray:
     return s / v
 
 
-def shape_draw(member: dict, x: float, ranges: dict, order: int) -> dict:
+def shape_draw(member: dict, x: float, ranges: dict, orders: dict) -> dict:
     """A member's Mach factor coefficient a(h) per phase at the range's knots, for the
     draw ``x`` in [-1, 1]: lo + (x + 1) / 2 (hi - lo), the same engine in climb and
-    descent; a slope (order 1) less the member's own fitted slope."""
+    descent; a slope (that phase's order 1) less the member's own fitted slope."""
     k = ranges["altitude_ft"]
-    own = member_slope(member, k) if order == 1 else 0.0
     out = {"draw": x, "altitude_ft": k}
     for ph in ("climb", "descent"):
         lo, hi = (np.asarray(v) for v in ranges[ph])
+        own = member_slope(member, k) if orders[ph] == 1 else 0.0
         out[ph] = [float(v) for v in lo + (x + 1) / 2 * (hi - lo) - own]
     return out
 
@@ -296,10 +296,12 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
         law = None  # a fit without fit_case's law study: the law held at its value
     schedules, dsched = climb_schedules(case), descent_schedules(case)
     order = min(len(schedules), 2)  # one schedule: the slope; two or more: the curvature
+    # a descent: its own schedules' count, at least the climbs' order (their slope known)
+    orders = {"climb": order, "descent": min(max(order, len(dsched)), 2)}
     ref_n = identify.reference_thrust_model(case).thrust_n
     ranges = {"altitude_ft": list(SHAPE_KNOTS_FT)}
     for ph, zs in (("climb", schedules), ("descent", dsched)):
-        ranges[ph] = [list(map(float, x)) for x in mach_shape_range(ref_n, zs, order)]
+        ranges[ph] = [list(map(float, x)) for x in mach_shape_range(ref_n, zs, orders[ph])]
     rms0 = point.problem.data_rms_ft_min(point.theta)
     members, records, left_out = [], [], []
     for label, s in structures(problem.settings):
@@ -326,13 +328,13 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
         first = member_record(f.problem, f.theta, label, (corner, lapse))
         members.append({**first, "mach_shape": shape_draw(first, 0.0, {
             **ranges, "climb": [[0.0] * len(SHAPE_KNOTS_FT)] * 2,
-            "descent": [[0.0] * len(SHAPE_KNOTS_FT)] * 2}, 2)})
+            "descent": [[0.0] * len(SHAPE_KNOTS_FT)] * 2}, {"climb": 2, "descent": 2})})
         for d, t, x in zip(draws, temps, shapes, strict=True):
             th = f.theta.copy()
             th[free] += d
             m = member_record(f.problem, np.clip(th, lo, hi), label,
                               (float(t[0]), float(t[1])))
-            members.append({**m, "mach_shape": shape_draw(m, float(x), ranges, order)})
+            members.append({**m, "mach_shape": shape_draw(m, float(x), ranges, orders)})
     return {"stage": "derive-drag", "construction": __doc__.split("\n\n")[1],
             "percentiles": [5, 95], "draws_per_structure": DRAWS, "seed": SEED,
             "temperature_law": (
@@ -342,9 +344,10 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
                 f"the fitted law's posterior, along the ridge of ISA+{warm_k:g}"),
             "mach_shape": {"schedules": [dataclasses.asdict(x) for x in schedules],
                            "descent_schedules": [dataclasses.asdict(x) for x in
-                                                 shape_zeros(dsched, order)],
-                           "order": order, **ranges,
-                           "unit": "per Mach" if order == 1 else "per Mach^2",
+                                                 shape_zeros(dsched, orders["descent"])],
+                           "order": order, "descent_order": orders["descent"], **ranges,
+                           "unit": {ph: "per Mach" if o == 1 else "per Mach^2"
+                                    for ph, o in orders.items()},
                            "model": {"Bartel-Young climb (Eqs. 15-19)": CLIMB_MODEL_RANGES,
                                      "mach_margin": MACH_MARGIN}},
             "structures": records, "left_out": left_out, "members": members}

@@ -176,6 +176,7 @@ def test_mach_shape_vanishes_on_every_training_schedule(b):
         rec = record(case)
         ms = rec["mach_shape"]
         assert len(ms["schedules"]) == n and ms["order"] == n
+        assert ms["descent_order"] == 2  # the case's two descent schedules: a curvature
         lo, hi = np.array(ms["climb"])
         a = np.array([m["mach_shape"]["climb"] for m in rec["members"]])
         drawn = a.any(axis=1)  # each structure's own fit: no shape, the point's
