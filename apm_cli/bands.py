@@ -255,7 +255,7 @@ def member_record(p: identify.Problem, theta, label: str, temp,
                                   "values": [float(x) for x in theta[:nk]],
                                   "mach_slope": p.mach_slope(theta),
                                   "mach_values": list(p.mach_values(theta)),
-                                  "mach_ref": p.mach_ref},
+                                  "mach_ref": p.mach_ref, "mach_form": p.mach_variable},
             "polar": {"cd0": list(pol.cd0), "k": list(pol.k), "c_wave": pol.c_wave},
             "idle_altitude_ft": list(p.idle_knots_ft or p.idle_range_ft),
             "idle_values": [float(x) for x in theta[-p.n_idle:]],
@@ -383,10 +383,17 @@ class EnsembleThrust:
         corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
         dm_ref = mach - np.array([x["mach_ref"] for x in c])[:, None]
         corr += np.array([x["mach_slope"] for x in c])[:, None] * dm_ref
-        if any(x.get("mach_values") for x in c):  # a Mach slope per knot (two schedules)
+        if any(x.get("mach_values") for x in c):  # a Mach term per knot (two schedules)
+            # what m_j multiplies (physical.thrust_correction): M - M_ref, or the reference
+            # engine's own log Mach lapse (mach_form lapse)
+            lapse = {r: phys.lapse_log(self.base, mach, h_ft, r) for r in
+                     {x["mach_ref"] for x in c if x.get("mach_form") == "lapse"}}
+            x_m = np.array([lapse[x["mach_ref"]] if x.get("mach_form") == "lapse" else dm
+                            for x, dm in zip(c, np.broadcast_to(dm_ref, (len(c), np.size(h_ft))),
+                                             strict=True)])
             corr += _knot_values(h_ft, [x["knots_ft"] for x in c],
                                  [x.get("mach_values") or [0.0] * len(x["values"])
-                                  for x in c]) * dm_ref
+                                  for x in c]) * x_m
         ph = "descent" if self.descent and self.descent_schedules else "climb"
         sh = [m.get("mach_shape", 0.0) for m in self.members]
         a = _knot_values(h_ft, [x["altitude_ft"] if isinstance(x, dict) else [0.0] for x in sh],

@@ -11,6 +11,7 @@ from conftest import ROOT, build
 from apm_cli import artefacts as art
 from apm_cli import bands, identify, predict, store, summary
 from apm_cli import scenarios as sc
+from apm_cli.models import physical as phys
 from apm_cli.report import calibration
 
 OFFTABLE = ROOT / "datasets" / "b737-400" / "offtable" / "scenarios.yaml"
@@ -270,3 +271,22 @@ def test_warm_table_draws_move_the_corner_along_the_ridge(b):
     at15 = thrust_temperature_factor(15.0, t[:, 0], t[:, 1])
     assert np.std(t[:, 0]) > 0.3 * law["parameters"][0]["se"]
     assert np.std(at20) < 0.1 * np.std(at15)
+
+
+@pytest.mark.parametrize("form", ["slope", "lapse"])
+def test_ensemble_thrust_is_the_point_correction_in_either_mach_form(b, form):
+    """A member whose Mach terms multiply the reference engine's own log lapse (the form
+    the cross-validation may pick, identify.MACH_FORMS) flies the point model's thrust."""
+    base = store.load_reference_thrust(b.case, b.out)
+    knots = (0.0, 12000.0, 24000.0, 36000.0)
+    point = phys.CorrectedThrust(base, knots, (1.02, 0.97, 1.01, 0.99), 0.0, 0.7,
+                                 (0.3, -0.2, 0.1, 0.4), form)
+    member = {"thrust_correction": {"knots_ft": list(knots), "values": list(point.knot_values),
+                                    "mach_slope": 0.0, "mach_values": list(point.mach_values),
+                                    "mach_ref": 0.7, "mach_form": form},
+              "mach_shape": 0.0}
+    ens = bands.EnsembleThrust(base, (member,), 1, (b.case.climb_schedule,))
+    h_m = np.linspace(1000.0, 11000.0, 9)
+    mach = np.linspace(0.45, 0.8, 9)
+    np.testing.assert_allclose(ens.thrust_n(mach, h_m)[0], point.thrust_n(mach, h_m),
+                               rtol=1e-13)
