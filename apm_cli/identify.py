@@ -259,7 +259,11 @@ class Problem:
                                                         r.factor))
         basis = phys.hat_basis(r.altitude_ft, self.knots_ft)
         thrust_cols = [basis]
-        if self.mach_knots:
+        if self.mach_knots and r.idle:
+            # The idle thrust f(h) x s(h) x T_ref(M, h) has no Mach terms: the climbs'
+            # Mach shape says nothing at the descents' Mach (CorrectedThrust.for_idle).
+            thrust_cols.append(np.zeros_like(basis))
+        elif self.mach_knots:
             # x of thrust_correction: M - M_ref, or the reference engine's log Mach lapse
             x = (phys.lapse_log(r.reference, r.mach, r.altitude_ft, self.mach_ref)
                  if self.mach_variable == "lapse" else r.mach - self.mach_ref)
@@ -378,12 +382,13 @@ class Problem:
         return "lapse" if self.mach_knots and self.settings.mach_form == "lapse" else "slope"
 
     def correction(self, theta, r: Rows) -> np.ndarray:
+        """s of the rows' thrust: an idle row's without the Mach terms (:meth:`_columns`)."""
         nk = len(self.knots_ft)
         lapse = (phys.lapse_log(r.reference, r.mach, r.altitude_ft, self.mach_ref)
-                 if self.mach_variable == "lapse" else None)
+                 if self.mach_variable == "lapse" and not r.idle else None)
         return phys.thrust_correction(r.altitude_ft, r.mach, theta[:nk], self.knots_ft,
                                       self.mach_slope(theta), self.mach_ref,
-                                      self.mach_values(theta), lapse)
+                                      () if r.idle else self.mach_values(theta), lapse)
 
 
 MACH_FORMS = ("slope", "lapse")  # Settings.mach_form, besides "cv"

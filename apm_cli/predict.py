@@ -611,7 +611,7 @@ def _load_models(case, out, phase: str, schedule, form) -> dict:
     """Thrust, polar, velocity and altitude models of one phase, from the build folder."""
     velocity = store.load_velocity(out, phase)
     return {
-        "thrust": store.load_thrust(case, out),
+        "thrust": store.load_thrust(case, out, phase),  # a descent's: what its idle multiplies
         "polar": store.load_polar(case, out, form),
         "velocity": velocity,
         "altitude": store.load_altitude(out, phase),

@@ -422,7 +422,7 @@ class ApmModels:
                                     and "fuel_kg" in ctab else 0.0)
         corner_k, lapse_per_k = store.load_temperature_law(case, out)
         return cls(
-            thrust=store.load_thrust(case, out), polar=store.load_polar(case, out, form),
+            thrust=store.load_thrust(case, out, phase), polar=store.load_polar(case, out, form),
             wing_area_m2=case.aircraft.wing_area_m2, step_ft=case.step_ft,
             uses_fuel_burn=case.uses("fuel_burn"),
             climb_weights_kg=(float(mass.min()), float(mass.max())), descent_weights_kg=desc_w,

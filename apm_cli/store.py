@@ -76,19 +76,22 @@ def load_reference_thrust(case: Case, out: Path) -> thr.ThrustModel:
         return thr.ThrustModel.from_record(rec, case.engines)
 
 
-def load_thrust(case: Case, out: Path):
+def load_thrust(case: Case, out: Path, phase: str = "climb"):
     """The case's maximum climb thrust: the scaled reference engine, times the
-    identified correction with ``improved.joint_identification``."""
+    identified correction with ``improved.joint_identification``; for ``phase``
+    "descent" the one the idle throttle multiplies (without the correction's per-knot
+    Mach terms: physical.idle_thrust, as the identification fits the idle rows)."""
     base = load_reference_thrust(case, out)
     if not case.uses("joint_identification"):
         return base
     rec = load_identification(out)
     with _model_from(out / "identification.json", "derive-drag"):
         c = rec["thrust_correction"]
-        return phys.CorrectedThrust(base, tuple(c["knots_ft"]), tuple(c["values"]),
-                                    float(c["mach_slope"]), float(c["mach_ref"]),
-                                    tuple(map(float, c.get("mach_values", ()))),
-                                    c.get("mach_form", "slope"))
+        thrust = phys.CorrectedThrust(base, tuple(c["knots_ft"]), tuple(c["values"]),
+                                      float(c["mach_slope"]), float(c["mach_ref"]),
+                                      tuple(map(float, c.get("mach_values", ()))),
+                                      c.get("mach_form", "slope"))
+    return phys.idle_thrust(thrust) if phase == "descent" else thrust
 
 
 def load_identification(out: Path) -> dict:

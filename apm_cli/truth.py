@@ -9,8 +9,8 @@ paths the tables fly, at the truth's own states:
   the truth's C_D, relative error;
 - ``thrust_climb``: the maximum climb thrust model at the truth's (M, h)
   against the generator's thrust along the climb, relative error;
-- ``thrust_descent``: throttle x maximum climb thrust against the truth's idle
-  thrust, relative error;
+- ``thrust_descent``: throttle x maximum climb thrust (the model a descent flies,
+  physical.idle_thrust) against the truth's idle thrust, relative error;
 - ``idle_fraction``: the model's descent thrust as a fraction of the truth's
   maximum climb thrust at the same (M, h), against the truth's idle fraction;
   in points of that fraction x 100 (so 2.0 = 0.02), not relative.
@@ -25,6 +25,7 @@ import numpy as np
 
 from . import store
 from .config import TRUTH_QUANTITIES
+from .models import physical as phys
 from .units import ft_to_m
 
 QUANTITIES = TRUTH_QUANTITIES  # the rows, and report.truth_limits' keys
@@ -49,7 +50,8 @@ def truth_rows(case, truth: dict, method: str, thrust, polar, throttle) -> list[
                               allow_extrapolation=True)
     rows.append(_row("thrust_climb", method, 100 * (t_climb / cw["thrust_n"] - 1)))
     h = dt["altitude_ft"]
-    full = thrust.thrust_n(dt["mach"], ft_to_m(h), 1.0, allow_extrapolation=True)
+    full = phys.idle_thrust(thrust).thrust_n(dt["mach"], ft_to_m(h), 1.0,
+                                             allow_extrapolation=True)
     t_idle = np.asarray(throttle(h), dtype=float) * full
     rows.append(_row("thrust_descent", method, 100 * (t_idle / dt["thrust_n"] - 1)))
     climb_truth = store.truth_thrust_n(case, truth, dt["mach"], h)

@@ -179,6 +179,14 @@ def test_openap_export_holds_apm_models(exported):
     rec = json.loads((root / "openap" / "export.json").read_text())
     assert rec["projection_error"]["openap_form_cd"]["max_pct"] > 0  # its wave term differs
     assert m["wing_area_m2"] == build.case.aircraft.wing_area_m2
+    # the climb thrust with the identification's Mach terms, the idle's without (predict's)
+    from apm_cli import store
+    climb = store.load_thrust(build.case, build.out)
+    assert (m["thrust"].mach_values, m["thrust"].mach_form) == (climb.mach_values,
+                                                                 climb.mach_form)
+    from apm_cli.models import physical as phys
+    assert phys.idle_thrust(m["thrust"]).mach_values == store.load_thrust(
+        build.case, build.out, "descent").mach_values == ()
 
 
 # --- bad input ---------------------------------------------------------------------------

@@ -188,6 +188,11 @@ def test_joint_identification_feeds_the_prediction(joint_build):
                                c["mach_slope"], c["mach_ref"], c["mach_values"])
     np.testing.assert_allclose(climb["thrust_n"], ref.thrust_n(climb["mach"], h_m) * s,
                                rtol=1e-12)
+    # The descent's: the idle throttle x the correction without its Mach terms (as fitted).
+    s_idle = phys.thrust_correction(descent["altitude_ft"], descent["mach"], c["values"],
+                                    c["knots_ft"], c["mach_slope"], c["mach_ref"])
+    np.testing.assert_allclose(descent["thrust_n"], descent["throttle"] * s_idle * ref.thrust_n(
+        descent["mach"], descent["altitude_ft"] * 0.3048), rtol=1e-12)
 
 
 def test_joint_thrust_is_closer_to_the_truth_than_the_scaled_reference(joint_build):
@@ -336,8 +341,14 @@ def test_scenario_models_are_the_joint_identifications(joint_build):
     s = phys.thrust_correction(h_ft, mach, c["values"], c["knots_ft"], c["mach_slope"],
                                c["mach_ref"], c.get("mach_values", ()))
     assert len(c.get("mach_values", ())) == len(c["values"])  # two climb schedules: Mach shape
-    np.testing.assert_allclose(descent.thrust.thrust_n(mach, h_m), ref.thrust_n(mach, h_m) * s,
+    np.testing.assert_allclose(climb.thrust.thrust_n(mach, h_m), ref.thrust_n(mach, h_m) * s,
                                rtol=1e-12)
+    # the descent's idle multiplies the correction without the climbs' Mach terms
+    s_idle = phys.thrust_correction(h_ft, mach, c["values"], c["knots_ft"], c["mach_slope"],
+                                    c["mach_ref"])
+    assert not np.allclose(s_idle, s)
+    np.testing.assert_allclose(descent.thrust.thrust_n(mach, h_m),
+                               ref.thrust_n(mach, h_m) * s_idle, rtol=1e-12)
     np.testing.assert_allclose(descent.throttle(h_ft), phys.IdleSchedule(
         tuple(ident["idle_altitude_ft"]), tuple(ident["idle_values"]))(h_ft), rtol=1e-15)
     cl = np.full(h_ft.shape, 0.5)

@@ -180,8 +180,8 @@ def weak_engines(improved, monkeypatch):
     """The improved build with 80% of its thrust: the two heaviest weights stall."""
     real = store.load_thrust
 
-    def weak(case, out):
-        t = real(case, out)
+    def weak(case, out, phase="climb"):
+        t = real(case, out, phase)
         return t.with_scaling(ratio_takeoff=0.8 * t.ratio_takeoff,
                               ratio_reference=0.8 * t.ratio_reference)
 

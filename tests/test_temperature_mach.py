@@ -88,8 +88,8 @@ def test_a_warm_day_climb_on_the_known_law_recovers_the_known_model(case, refere
 
 
 class Shaped:
-    """The reference engine times the known Mach shape's share of the correction (so that
-    test_training_tables' descents, which apply S_TRUE, carry the Mach shape too)."""
+    """The reference engine times the known Mach shape's share of the correction (what
+    test_training_tables' climbs would fly with it; the descents' idle does not)."""
 
     def __init__(self, base, mach_values, mach_ref, form="slope"):
         self.base, self.m, self.ref, self.form = base, mach_values, mach_ref, form
@@ -109,9 +109,9 @@ def tables(case, reference, dts, mach_values=(), mach_ref=0.0, fast=True, form="
     """The known model's tables: the primary climb and descent, a descent at another
     mass, ISA + dT climbs on the case's schedule and (``fast``) a climb at 310 kt / M0.79,
     all at three weights, flown with TRUE_LAW and the Mach shape ``mach_values`` (of
-    ``form``)."""
+    ``form``); the descents' idle thrust is f x S_TRUE(h) x the reference, without it."""
     w = np.unique(art.read_table(case.data.climb, "climb")["weight_kg"])
-    engine = Shaped(reference, mach_values, mach_ref, form)  # the descents' idle x the same
+    engine = reference
     def climb(dt, sched=None, weights=w):
         return warm_climb(case, reference, dt, TRUE_LAW, weights, sched, mach_values, mach_ref,
                           form)
@@ -224,3 +224,30 @@ def test_the_report_says_what_determined_each_parameter(case, reference):
     cells = {c[0]: c for c in rep.param_cells(rec)}
     assert cells["corner_k"][3] == "tables and prior" and cells["s_10000ft"][3] == "tables"
     assert "T(ISA+20 K) / T(ISA)" in cells and "leave-one-table-out" in rep.summary_line(rec)
+
+
+def test_the_jacobian_is_exact_and_the_idle_rows_see_no_mach_terms(case, reference):
+    """Two climb schedules (Mach terms per knot, both forms): the analytic Jacobian is the
+    residual's finite differences, and the descents' rows depend on no m_j (their idle
+    thrust is f(h) x s(h) x the reference, the model the descent prediction flies)."""
+    srcs = tables(case, reference, (20.0,), M_TRUE, 0.6)
+    rng = np.random.default_rng(3)
+    for form in ("slope", "lapse"):
+        p = idf.case_problem(case, reference, dataclasses.replace(
+            SETTINGS, mach_form=form, mach_smoothing=1e-3), *srcs)
+        assert p.mach_knots and p.mach_variable == form
+        theta = np.r_[S_TRUE, M_TRUE, THETA[4:]] * (1 + 0.1 * rng.standard_normal(
+            len(p.names)))
+        J = p.jacobian(theta)
+        step = 1e-6 * np.maximum(np.abs(theta), 1e-3)
+        fd = np.column_stack([(p.residual(theta + e) - p.residual(theta - e)) / (2 * e[i])
+                              for i, e in enumerate(np.diag(step))])
+        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-6 * np.abs(J).max())
+        idle = np.concatenate([np.full(r.size, r.idle) for r in p.rows])
+        nk = len(p.knots_ft)
+        assert not np.any(J[:p.n_data()][idle, nk:2 * nk])
+        assert np.all(np.abs(J[:p.n_data()][~idle, nk:2 * nk]).sum(axis=0) > 0)
+        thrust = p.thrust(theta, reference).for_idle()
+        r = next(r for r in p.rows if r.idle)
+        np.testing.assert_allclose(thrust.correction(r.mach, r.altitude_ft),
+                                   p.correction(theta, r), rtol=1e-14)

@@ -39,7 +39,8 @@ def load(folder) -> dict:
     tc = rec["thrust_correction"]
     thrust = phys.CorrectedThrust(thr.ThrustModel.from_record(rec["thrust"], engines),
                                   tuple(tc["knots_ft"]), tuple(tc["values"]),
-                                  tc["mach_slope"], tc["mach_ref"])
+                                  tc["mach_slope"], tc["mach_ref"],
+                                  tuple(tc.get("mach_values", ())), tc.get("mach_form", "slope"))
     return {"thrust": thrust, "polar": dragm.DragPolar.from_record(rec["polar"]),
             "idle": phys.IdleSchedule(tuple(rec["idle"]["altitude_ft"]),
                                       tuple(rec["idle"]["values"])),
@@ -79,7 +80,9 @@ def classes(folder, ac: str = "b734"):
             return m["thrust"].thrust_n(mach, h, 1.0)
 
         def descent_idle(self, tas, alt, dT=0):
-            return m["idle"](alt) * self.climb(tas, alt, dT=dT)
+            # the idle fraction multiplies the correction without its Mach terms (predict's)
+            _, h, mach, _, _ = state(tas, alt, 0.0, dT)
+            return m["idle"](alt) * phys.idle_thrust(m["thrust"]).thrust_n(mach, h, 1.0)
 
     class ApmFuelFlow(FuelFlow):
         Drag, Thrust = ApmDrag, ApmThrust

@@ -15,7 +15,9 @@ fits instead the parts a real aircraft has, each with a physical form:
   stored by its two end values, so ``C_D0 >= 0`` and ``k >= 0`` are box
   bounds) and a wave term from Korn's critical Mach number and Lock's
   fourth-power law;
-- idle thrust = ``f_idle`` x the corrected maximum climb thrust.
+- idle thrust = ``f_idle`` x the corrected maximum climb thrust without the per-knot
+  Mach terms (:meth:`CorrectedThrust.for_idle`): the climbs determine the climb rating's
+  Mach shape only at the climbs' Mach, and the fitted idle level absorbs the rest.
 
 Everything here is SI; nothing is aircraft-specific (sweep, t/c and the
 engine come from the case).
@@ -224,6 +226,11 @@ class CorrectedThrust:
         t = self.base.thrust_n(mach, altitude_m, throttle, allow_extrapolation)
         return t * self.correction(mach, m_to_ft(np.asarray(altitude_m, dtype=float)))
 
+    def for_idle(self) -> CorrectedThrust:
+        """The thrust the idle fraction multiplies: s(h) without the per-knot Mach terms
+        (the single ``mach_slope`` stays: with one climb schedule the descents determine it)."""
+        return replace(self, mach_values=()) if len(self.mach_values) else self
+
     def with_scaling(self, **kwargs) -> CorrectedThrust:
         """The same correction on the base model scaled otherwise (ThrustModel.with_scaling)."""
         return replace(self, base=self.base.with_scaling(**kwargs))
@@ -232,6 +239,13 @@ class CorrectedThrust:
         if name == "base":
             raise AttributeError(name)
         return getattr(self.base, name)
+
+
+def idle_thrust(thrust):
+    """The maximum climb thrust model a descent's throttle multiplies: ``thrust.for_idle()``
+    where the model has one (a corrected thrust), else ``thrust`` itself."""
+    for_idle = getattr(thrust, "for_idle", None)
+    return thrust if for_idle is None else for_idle()
 
 
 @dataclass(frozen=True)
