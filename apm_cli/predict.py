@@ -465,8 +465,11 @@ def _mass_loop(step, start, wts, mass, from_top, passes, change):
             with np.errstate(divide="ignore", invalid="ignore"):
                 slope = np.where(ok, (burn - prev[1]) / dm_prev, 0.0)
                 sigma = np.where(ok, (c_new - prev[2]) / dm_prev, 0.0)
-            slope[~np.isfinite(slope)] = 0.0
-            sigma[~np.isfinite(sigma)] = 0.0
+            # A node's burn cannot grow by 1 kg per kg of mass: such a secant is rounding
+            # noise over a tiny mass change, and 1 - q <= 0 would wreck the Newton step.
+            wild = ~np.isfinite(slope) | (np.abs(slope) >= 1.0)
+            slope[wild] = 0.0
+            sigma[~np.isfinite(sigma) | wild] = 0.0
             newton = _NewtonStep(order(slope))
         dm = r
         if slope is not None:
