@@ -383,7 +383,9 @@ class EnsembleThrust:
         corr = _knot_values(h_ft, [x["knots_ft"] for x in c], [x["values"] for x in c])
         dm_ref = mach - np.array([x["mach_ref"] for x in c])[:, None]
         corr += np.array([x["mach_slope"] for x in c])[:, None] * dm_ref
-        if any(x.get("mach_values") for x in c):  # a Mach term per knot (two schedules)
+        # a Mach term per knot (two schedules): the climb rating's; a descent's idle thrust
+        # flies without it, as the identification fits it (physical.CorrectedThrust.for_idle)
+        if not self.descent and any(x.get("mach_values") for x in c):
             # what m_j multiplies (physical.thrust_correction): M - M_ref, or the reference
             # engine's own log Mach lapse (mach_form lapse)
             lapse = {r: phys.lapse_log(self.base, mach, h_ft, r) for r in

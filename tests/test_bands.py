@@ -194,7 +194,8 @@ def test_mach_shape_vanishes_on_every_training_schedule(b):
         down = dataclasses.replace(ens.thrust, descent=True)
         for sched in bands.descent_schedules(case):
             m = sched.mach_number(h_m)
-            np.testing.assert_allclose(down.thrust_n(m, h_m), flat.thrust_n(m, h_m),
+            np.testing.assert_allclose(down.thrust_n(m, h_m),  # idle: no climb Mach terms
+                                       dataclasses.replace(flat, descent=True).thrust_n(m, h_m),
                                        rtol=1e-13)
         m = SpeedSchedule(250.0, 10000.0, 260.0, 0.70).mach_number(h_m)
         assert np.ptp(ens.thrust.thrust_n(m, h_m) / flat.thrust_n(m, h_m), axis=0).max() > 1e-4
@@ -290,3 +291,20 @@ def test_ensemble_thrust_is_the_point_correction_in_either_mach_form(b, form):
     mach = np.linspace(0.45, 0.8, 9)
     np.testing.assert_allclose(ens.thrust_n(mach, h_m)[0], point.thrust_n(mach, h_m),
                                rtol=1e-13)
+
+
+def test_ensemble_descent_thrust_is_the_point_idle_thrust(b):
+    """In a descent the members' thrust is the point prediction's idle thrust: the
+    correction without the climb rating's Mach terms (physical.CorrectedThrust.for_idle)."""
+    base = store.load_reference_thrust(b.case, b.out)
+    knots = (0.0, 12000.0, 24000.0, 36000.0)
+    point = phys.CorrectedThrust(base, knots, (1.02, 0.97, 1.01, 0.99), 0.0, 0.7,
+                                 (0.3, -0.2, 0.1, 0.4))
+    member = {"thrust_correction": {"knots_ft": list(knots), "values": list(point.knot_values),
+                                    "mach_slope": 0.0, "mach_values": list(point.mach_values),
+                                    "mach_ref": 0.7}, "mach_shape": 0.0}
+    ens = bands.EnsembleThrust(base, (member,), 1, (b.case.climb_schedule,), descent=True)
+    h_m = np.linspace(1000.0, 11000.0, 9)
+    mach = np.linspace(0.45, 0.8, 9)
+    np.testing.assert_allclose(ens.thrust_n(mach, h_m)[0],
+                               point.for_idle().thrust_n(mach, h_m), rtol=1e-13)
