@@ -38,9 +38,10 @@ all: $(STAMP)
 endif
 
 ## test: set up .venv and run the fast test suite: every stage of both methods on the
-##       default case (in a temp folder) and the Table 2 check on it, without the slow tests
+##       default case (in a temp folder) and the Table 2 check on it, without the slow tests;
+##       two pytest-xdist workers (one per core), each test file on one worker
 test: $(STAMP)
-	$(BIN)/pytest -q -m "not slow"
+	$(BIN)/pytest -q -m "not slow" -n 2 --dist loadfile
 
 ## test-slow: the slow tests: dataset regeneration (openap), Dask, the A320 pipeline, a
 ##            non-editable install running `apm run`, numba == numpy GA kernels (installs
