@@ -103,11 +103,12 @@ def mach_shape_quantity(ratio, mach, order: int, e: float = 1e-3):
 
 
 def mach_shape_range(reference_thrust_n, zeros, order: int, knots_ft=SHAPE_KNOTS_FT,
-                     ranges=None, points: int = 5):
+                     ranges=None, points: int = 5, mach_limits=(0.0, np.inf)):
     """(lo, hi) at ``knots_ft`` of :func:`mach_shape_quantity` of R = T_BY / T_ref over
     Bartel-Young climb engines (``ranges``: CLIMB_MODEL_RANGES, ``points`` values each,
     every combination) and over Mach within MACH_MARGIN of the schedules ``zeros`` at
-    that altitude; T_ref = ``reference_thrust_n(mach, h_m)``, the case's reference engine."""
+    that altitude, inside ``mach_limits`` (the reference engine's table: its shape is not
+    known beyond); T_ref = ``reference_thrust_n(mach, h_m)``, the case's reference engine."""
     r = ranges or CLIMB_MODEL_RANGES
     g = np.stack(np.meshgrid(*(np.linspace(*r[k], points) for k in (
         "cruise_mach", "cruise_altitude_ft", "roc_ft_min")), indexing="ij"), -1).reshape(-1, 3)
@@ -115,7 +116,9 @@ def mach_shape_range(reference_thrust_n, zeros, order: int, knots_ft=SHAPE_KNOTS
     for h_ft in knots_ft:
         h = h_ft * 0.3048
         mz = [float(z.mach_number(np.array(h))) for z in zeros]
-        machs = np.linspace(min(mz) - MACH_MARGIN, max(mz) + MACH_MARGIN, 9)
+        e = 2e-3  # mach_shape_quantity's difference step stays inside the limits
+        machs = np.linspace(max(min(mz) - MACH_MARGIN, mach_limits[0] + e),
+                            min(max(mz) + MACH_MARGIN, mach_limits[1] - e), 9)
         hh = np.full(machs.shape, h)
 
         def ratio(m, h=h, hh=hh):
@@ -298,10 +301,11 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     order = min(len(schedules), 2)  # one schedule: the slope; two or more: the curvature
     # a descent: its own schedules' count, at least the climbs' order (their slope known)
     orders = {"climb": order, "descent": min(max(order, len(dsched)), 2)}
-    ref_n = identify.reference_thrust_model(case).thrust_n
+    ref = identify.reference_thrust_model(case)
     ranges = {"altitude_ft": list(SHAPE_KNOTS_FT)}
     for ph, zs in (("climb", schedules), ("descent", dsched)):
-        ranges[ph] = [list(map(float, x)) for x in mach_shape_range(ref_n, zs, orders[ph])]
+        ranges[ph] = [list(map(float, x)) for x in mach_shape_range(
+            ref.thrust_n, zs, orders[ph], mach_limits=ref.mach_range)]
     rms0 = point.problem.data_rms_ft_min(point.theta)
     members, records, left_out = [], [], []
     for label, s in structures(problem.settings):

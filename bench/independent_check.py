@@ -219,11 +219,13 @@ def build(case_path: Path, out: Path, scenarios: Path, methods: tuple[str, ...])
 def collect(case_path: Path, out: Path, method: str) -> dict:
     """In-table errors, parts against the truth, held-out scenarios, temperature law."""
     from apm_cli import artefacts as art
-    from apm_cli.summary import baseline_failure
+    from apm_cli.summary import prediction_failures, recorded_failure
 
     case = load_case(case_path)
     mout = out if method == "improved" else out / "paper"
-    if method == "paper" and (why := baseline_failure(mout)):
+    # why the paper build cannot be reported (the report's reason), or None
+    why = recorded_failure(mout) or ("; ".join(prediction_failures(mout)) or None)
+    if method == "paper" and why:
         return {"failed": why, "in_table": {"climb": {}, "descent": {}}, "truth": {},
                 "scenarios": []}
     res = {"in_table": {}, "truth": {}, "scenarios": []}
