@@ -131,22 +131,14 @@ def mach_shape_range(reference_thrust_n, zeros, order: int, knots_ft=SHAPE_KNOTS
     return np.array(lo), np.array(hi)
 
 
-def climb_schedules(case) -> list:
-    """The training climbs' distinct speed schedules (the case's first)."""
-    out = [case.climb_schedule]
+def training_schedules(case, phase: str) -> list:
+    """The distinct speed schedules of the case's ``phase`` tables, primary and
+    ``data.training`` (the case's own first)."""
+    own = case.climb_schedule if phase == "climb" else case.descent_schedule
+    out = [own]
     for t in case.data.training:
-        s = t.schedule if t.schedule is not None else case.climb_schedule
-        if t.phase == "climb" and s not in out:
-            out.append(s)
-    return out
-
-
-def descent_schedules(case) -> list:
-    """The training descents' distinct speed schedules (the case's first)."""
-    out = [case.descent_schedule]
-    for t in case.data.training:
-        s = t.schedule if t.schedule is not None else case.descent_schedule
-        if t.phase == "descent" and s not in out:
+        s = t.schedule if t.schedule is not None else own
+        if t.phase == phase and s not in out:
             out.append(s)
     return out
 
@@ -297,7 +289,7 @@ def build(case, problem: identify.Problem, point: identify.Fit) -> dict:
     law = (point.study or {}).get("temperature")
     if warm_k > 0 and not (law and "data_precision" in law):
         law = None  # a fit without fit_case's law study: the law held at its value
-    schedules, dsched = climb_schedules(case), descent_schedules(case)
+    schedules, dsched = training_schedules(case, "climb"), training_schedules(case, "descent")
     order = min(len(schedules), 2)  # one schedule: the slope; two or more: the curvature
     # a descent: its own schedules' count, at least the climbs' order (their slope known)
     orders = {"climb": order, "descent": min(max(order, len(dsched)), 2)}

@@ -192,7 +192,7 @@ def test_mach_shape_vanishes_on_every_training_schedule(b):
             np.testing.assert_allclose(ens.thrust.thrust_n(m, h_m), flat.thrust_n(m, h_m),
                                        rtol=1e-13)
         down = dataclasses.replace(ens.thrust, descent=True)
-        for sched in bands.descent_schedules(case):
+        for sched in bands.training_schedules(case, "descent"):
             m = sched.mach_number(h_m)
             np.testing.assert_allclose(down.thrust_n(m, h_m),  # idle: no climb Mach terms
                                        dataclasses.replace(flat, descent=True).thrust_n(m, h_m),
