@@ -224,8 +224,9 @@ def collect(case_path: Path, out: Path, method: str) -> dict:
     case = load_case(case_path)
     mout = out if method == "improved" else out / "paper"
     # why the paper build cannot be reported (the report's reason), or None
-    why = recorded_failure(mout) or ("; ".join(prediction_failures(mout)) or None)
-    if method == "paper" and why:
+    why = method == "paper" and (recorded_failure(mout)
+                                 or "; ".join(prediction_failures(mout)))
+    if why:
         return {"failed": why, "in_table": {"climb": {}, "descent": {}}, "truth": {},
                 "scenarios": []}
     res = {"in_table": {}, "truth": {}, "scenarios": []}
